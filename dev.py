@@ -1,0 +1,98 @@
+#!/usr/bin/env python3
+"""Set up the development environment and run the two project commands.
+
+    python3 dev.py run    # the main job on the small default (creates .venv on first use)
+    python3 dev.py test   # lint, format check and the test suite (creates .venv on first use)
+
+Each command is complete by itself on a fresh machine with nothing but Python 3.11: it creates
+``.venv``, installs the project (editable) with its development extras, and reinstalls only
+when pyproject.toml or this file changes. Extra arguments are passed to the underlying tool.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+STAMP = VENV / ".rxr-bench-installed"
+BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
+PYTHON = BIN / "python"
+
+# Pinned here rather than in pyproject.toml: an unpinned torch pulls a multi-GB CUDA build.
+EXTRA_REQUIREMENTS: list[str] = []
+
+MAIN_JOB = ["rxr-bench", "run", "--method", "rxr_ipt", "--task", "gait", "--object", "cube"]
+
+
+def find_python311() -> str:
+    if sys.version_info[:2] == (3, 11):
+        return sys.executable
+    found = shutil.which("python3.11")
+    if found is None:
+        sys.exit("dev.py: error: Python 3.11 is required (PyBullet has no wheels for 3.12+)")
+    return found
+
+
+def fingerprint() -> str:
+    digest = hashlib.sha256()
+    for path in (ROOT / "pyproject.toml", Path(__file__).resolve()):
+        digest.update(path.read_bytes())
+    return digest.hexdigest()
+
+
+def call(command: list[str]) -> int:
+    print("+ " + " ".join(command), flush=True)
+    return subprocess.call(command, cwd=ROOT)
+
+
+def ensure_env() -> None:
+    if not PYTHON.exists():
+        if call([find_python311(), "-m", "venv", str(VENV)]) != 0:
+            sys.exit("dev.py: error: could not create .venv")
+    want = fingerprint()
+    if STAMP.exists() and STAMP.read_text() == want:
+        return
+    pip = [str(PYTHON), "-m", "pip", "install", "--disable-pip-version-check", "-q"]
+    if EXTRA_REQUIREMENTS and call([*pip, *EXTRA_REQUIREMENTS]) != 0:
+        sys.exit("dev.py: error: installing pinned requirements failed")
+    if call([*pip, "-e", ".[dev]"]) != 0:
+        sys.exit("dev.py: error: installing rxr-bench failed")
+    STAMP.write_text(want)
+
+
+def tool(name: str) -> str:
+    return str(BIN / name)
+
+
+def run_tests(extra: list[str]) -> int:
+    for check in (["ruff", "check", "."], ["ruff", "format", "--check", "."]):
+        code = call([tool(check[0]), *check[1:]])
+        if code != 0:
+            print(f"dev.py: {' '.join(check)} failed (exit {code})", file=sys.stderr)
+            return code
+    code = call([tool("pytest"), *extra])
+    if code == 5:
+        print("dev.py: error: pytest collected no tests", file=sys.stderr)
+    return code
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] not in ("run", "test"):
+        print(__doc__.strip().splitlines()[0], file=sys.stderr)
+        print("usage: python3 dev.py {run,test} [ARGS...]", file=sys.stderr)
+        return 2
+    ensure_env()
+    command, extra = argv[0], argv[1:]
+    if command == "test":
+        return run_tests(extra)
+    return call([tool(MAIN_JOB[0]), *MAIN_JOB[1:], *extra])
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))

@@ -1,0 +1,35 @@
+"""Built-in tasks: finger-gaiting, go-to-root and arbitrary reorientation (paper sec. 5.1)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from rxr_bench import hookimpl
+from rxr_bench.specs import TaskSpec
+
+
+@hookimpl
+def register_tasks(register: Callable[[TaskSpec], None]) -> None:
+    register(
+        TaskSpec(
+            name="gait",
+            description="Finger-gaiting: rotate the object about the hand's z axis",
+            factory=None,
+        )
+    )
+    register(
+        TaskSpec(
+            name="g2r",
+            description="Go-to-root: reorient the object to the tree's root orientation",
+            factory=None,
+            goal_conditioned=True,
+        )
+    )
+    register(
+        TaskSpec(
+            name="reorient",
+            description="Arbitrary reorientation to a goal orientation given at reset",
+            factory=None,
+            goal_conditioned=True,
+        )
+    )

@@ -1,0 +1,17 @@
+"""rxr-bench: a plugin-based benchmark suite for exploration in dexterous in-hand manipulation.
+
+The core package defines interfaces (hook specs and component specs) and orchestration; it
+imports no physics engine. Every simulator, reset source, pretraining scheme, hardware target,
+task, object, method and evaluation protocol comes from a plugin found through the
+``rxr_bench`` entry-point group, the built-in ones included.
+"""
+
+from rxr_bench.hookspecs import hookimpl
+
+__version__ = "0.1.0"
+
+SUITE_VERSION = "0.1"
+"""Version of the benchmark as a whole. Bumped whenever a shared definition changes what it
+computes; results from different suite versions never share a leaderboard cell."""
+
+__all__ = ["SUITE_VERSION", "__version__", "hookimpl"]

@@ -1,0 +1,3 @@
+from rxr_bench.cli import entry
+
+entry()

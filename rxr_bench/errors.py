@@ -1,0 +1,36 @@
+"""Exceptions the CLI turns into one-line messages with a fixed exit code."""
+
+from __future__ import annotations
+
+
+class RxrBenchError(Exception):
+    """Base class: a failure with a message fit for a user, no traceback needed."""
+
+    exit_code = 1
+
+
+class UsageError(RxrBenchError):
+    """The user asked for something invalid (unknown name, bad option value)."""
+
+    exit_code = 2
+
+
+class UnknownComponentError(UsageError, KeyError):
+    """A component name that no plugin registered."""
+
+    def __str__(self) -> str:  # KeyError would quote the message
+        return str(self.args[0])
+
+
+class PluginError(RxrBenchError):
+    """A plugin is broken: bad spec, failed import, raised in a hook, or a name clash."""
+
+
+class DuplicateComponentError(PluginError):
+    """Two plugins registered the same name for the same kind of component."""
+
+
+class NotBuiltError(RxrBenchError):
+    """A benchmark component that is named and registered but not implemented yet."""
+
+    exit_code = 3

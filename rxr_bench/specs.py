@@ -1,0 +1,228 @@
+"""Typed specs for every kind of component the suite composes.
+
+A plugin registers components by handing one of these dataclasses to the ``register``
+callback of a hook (see :mod:`rxr_bench.hookspecs`). A spec is pure data: its ``factory``
+is either a callable or a lazy ``"module:attribute"`` reference, so that listing plugins
+never imports a physics engine. ``factory=None`` marks a component whose name is part of
+the benchmark but whose implementation has not landed yet; asking for it fails clearly.
+
+Every spec carries a ``version``: a component that changes what it computes bumps its
+version, so results produced by old and new definitions never mix in one table.
+"""
+
+from __future__ import annotations
+
+import importlib
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+from rxr_bench.errors import NotBuiltError, PluginError
+
+NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+OPTION_TYPES = (bool, int, float, str)
+
+
+@dataclass(frozen=True)
+class Option:
+    """One tunable option of a component, with its default and the reason for it."""
+
+    name: str
+    type: type
+    default: Any
+    help: str
+    choices: tuple[Any, ...] | None = None
+
+    def __post_init__(self) -> None:
+        if not NAME_PATTERN.match(self.name):
+            raise PluginError(f"option name {self.name!r} must match {NAME_PATTERN.pattern}")
+        if self.type not in OPTION_TYPES:
+            valid = ", ".join(t.__name__ for t in OPTION_TYPES)
+            raise PluginError(f"option {self.name!r} has type {self.type!r}; valid: {valid}")
+        if self.choices is not None and self.default not in self.choices:
+            raise PluginError(
+                f"option {self.name!r}: default {self.default!r} not in {self.choices}"
+            )
+
+    def parse(self, text: str) -> Any:
+        """Parse a command-line string into this option's type, or raise ValueError."""
+        if self.type is bool:
+            lowered = text.strip().lower()
+            if lowered in ("1", "true", "yes", "on"):
+                value: Any = True
+            elif lowered in ("0", "false", "no", "off"):
+                value = False
+            else:
+                raise ValueError(f"option {self.name!r} expects true/false, got {text!r}")
+        else:
+            try:
+                value = self.type(text)
+            except ValueError:
+                raise ValueError(
+                    f"option {self.name!r} expects {self.type.__name__}, got {text!r}"
+                ) from None
+        if self.choices is not None and value not in self.choices:
+            valid = ", ".join(str(c) for c in self.choices)
+            raise ValueError(f"option {self.name!r} got {value!r}; valid: {valid}")
+        return value
+
+
+@dataclass(frozen=True, kw_only=True)
+class ComponentSpec:
+    """Fields common to every component kind."""
+
+    kind: ClassVar[str] = "component"
+    name: str
+    description: str
+    factory: Callable[..., Any] | str | None
+    options: tuple[Option, ...] = ()
+    version: str = "1"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not NAME_PATTERN.match(self.name):
+            raise PluginError(f"{self.kind} name {self.name!r} must match {NAME_PATTERN.pattern}")
+        if not self.description or "\n" in self.description:
+            raise PluginError(f"{self.kind} {self.name!r} needs a one-line description")
+        if isinstance(self.factory, str) and ":" not in self.factory:
+            raise PluginError(
+                f"{self.kind} {self.name!r}: lazy factory {self.factory!r} "
+                "must be 'module:attribute'"
+            )
+        names = [o.name for o in self.options]
+        if len(names) != len(set(names)):
+            raise PluginError(f"{self.kind} {self.name!r} declares an option twice: {names}")
+
+    @property
+    def built(self) -> bool:
+        """True when the component has an implementation that can be constructed."""
+        return self.factory is not None
+
+    def load_factory(self) -> Callable[..., Any]:
+        """Return the factory, importing a lazy ``module:attribute`` reference on first use."""
+        if self.factory is None:
+            raise NotBuiltError(f"{self.kind} '{self.name}' is registered but not built yet")
+        if callable(self.factory):
+            return self.factory
+        module_name, _, attribute = self.factory.partition(":")
+        module = importlib.import_module(module_name)
+        try:
+            target = module
+            for part in attribute.split("."):
+                target = getattr(target, part)
+        except AttributeError:
+            raise PluginError(
+                f"{self.kind} '{self.name}': factory {self.factory!r} does not exist"
+            ) from None
+        return target  # type: ignore[return-value]
+
+    def option(self, name: str) -> Option:
+        for opt in self.options:
+            if opt.name == name:
+                return opt
+        valid = ", ".join(o.name for o in self.options) or "(none)"
+        raise KeyError(f"{self.kind} '{self.name}' has no option {name!r}; valid: {valid}")
+
+    def defaults(self) -> dict[str, Any]:
+        return {o.name: o.default for o in self.options}
+
+
+@dataclass(frozen=True, kw_only=True)
+class SimulatorSpec(ComponentSpec):
+    """A physics backend. The factory builds a simulator for an object and hand."""
+
+    kind: ClassVar[str] = "simulator"
+
+
+@dataclass(frozen=True, kw_only=True)
+class ResetSourceSpec(ComponentSpec):
+    """Where episodes start (tree states, sampled grasps, visited states, a fixed state)."""
+
+    kind: ClassVar[str] = "reset source"
+    tasks: tuple[str, ...] = ()
+    """Tasks the source can serve; empty means every task."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class PretrainingSpec(ComponentSpec):
+    """A warm start for the learner, run before RL (e.g. imitation pre-training)."""
+
+    kind: ClassVar[str] = "pretraining scheme"
+    needs_tree: bool = False
+    """True when the scheme learns from R×R tree paths, so a tree must be grown first."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class HardwareTargetSpec(ComponentSpec):
+    """Where a trained policy is finally evaluated: a real hand or a simulated stand-in."""
+
+    kind: ClassVar[str] = "hardware target"
+
+
+@dataclass(frozen=True, kw_only=True)
+class TaskSpec(ComponentSpec):
+    """A manipulation task (reward, observation, termination)."""
+
+    kind: ClassVar[str] = "task"
+    goal_conditioned: bool = False
+    """True when the task has a success criterion (g2r, reorient)."""
+
+
+OBJECT_CATEGORIES = ("easy", "medium", "hard")
+
+
+@dataclass(frozen=True, kw_only=True)
+class ObjectSpec(ComponentSpec):
+    """A manipulated object. The factory returns its engine-independent geometry."""
+
+    kind: ClassVar[str] = "object"
+    category: str
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.category not in OBJECT_CATEGORIES:
+            valid = ", ".join(OBJECT_CATEGORIES)
+            raise PluginError(
+                f"object {self.name!r} has category {self.category!r}; valid: {valid}"
+            )
+
+
+@dataclass(frozen=True, kw_only=True)
+class MethodSpec(ComponentSpec):
+    """A named combination of a reset source and an optional pretraining scheme.
+
+    A method is pure composition, so its factory may be ``None`` and it is still runnable
+    once the components it names are built.
+    """
+
+    kind: ClassVar[str] = "method"
+    factory: Callable[..., Any] | str | None = None
+    reset_source: str
+    pretraining: str | None = None
+    reset_source_options: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def built(self) -> bool:
+        return True
+
+
+@dataclass(frozen=True, kw_only=True)
+class ProtocolSpec(ComponentSpec):
+    """A standardised evaluation protocol (returns, success rate, revolutions)."""
+
+    kind: ClassVar[str] = "evaluation protocol"
+    tasks: tuple[str, ...] = ()
+    """Tasks the protocol applies to; empty means every task."""
+
+
+SPEC_TYPES: dict[str, type[ComponentSpec]] = {
+    "simulator": SimulatorSpec,
+    "reset_source": ResetSourceSpec,
+    "pretraining": PretrainingSpec,
+    "hardware_target": HardwareTargetSpec,
+    "task": TaskSpec,
+    "object": ObjectSpec,
+    "method": MethodSpec,
+    "protocol": ProtocolSpec,
+}
+"""Kind key (as used in the registry and in JSON) -> spec class."""

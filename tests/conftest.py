@@ -1,0 +1,84 @@
+"""Shared fixtures: third-party plugin packages installed for real, and a CLI runner."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+from rxr_bench.registry import PluginOrigin
+
+PACKAGES = Path(__file__).parent / "packages"
+SCRIPTS = Path(sys.executable).parent
+
+
+def pip_install_target(package: Path, target: Path) -> Path:
+    """Install a plugin package with pip, as a user would, into its own site directory."""
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            "--no-deps",
+            "--no-build-isolation",
+            "--target",
+            str(target),
+            str(package),
+        ],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    return target
+
+
+@pytest.fixture(scope="session")
+def example_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return pip_install_target(PACKAGES / "example_plugin", tmp_path_factory.mktemp("example"))
+
+
+@pytest.fixture(scope="session")
+def broken_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return pip_install_target(PACKAGES / "broken_plugin", tmp_path_factory.mktemp("broken"))
+
+
+CliRunner = Callable[..., subprocess.CompletedProcess[str]]
+
+
+@pytest.fixture
+def cli() -> CliRunner:
+    """Run the installed ``rxr-bench`` console script with extra site dirs and env."""
+
+    def run(
+        *args: str, sites: tuple[Path, ...] = (), env: dict[str, str] | None = None
+    ) -> subprocess.CompletedProcess[str]:
+        environment = {k: v for k, v in os.environ.items() if k != "RXR_BENCH_STRICT_PLUGINS"}
+        if sites:
+            environment["PYTHONPATH"] = os.pathsep.join(str(s) for s in sites)
+        environment.update(env or {})
+        return subprocess.run(
+            [str(SCRIPTS / "rxr-bench"), *args],
+            capture_output=True,
+            text=True,
+            env=environment,
+            timeout=120,
+        )
+
+    return run
+
+
+def plugin_module(name: str, **hooks: object) -> tuple[PluginOrigin, ModuleType]:
+    """An in-memory plugin module with the given hook implementations."""
+    module = ModuleType(name)
+    for hook_name, function in hooks.items():
+        setattr(module, hook_name, function)
+    origin = PluginOrigin(distribution=f"{name}-dist", version="9.9", module=name, entry_point=name)
+    return origin, module
