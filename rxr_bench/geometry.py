@@ -154,7 +154,9 @@ class ObjectGeometry:
         return max(hits) if hits else None
 
 
-def centred(name: str, parts: tuple[Part, ...], density: float, version: str = "1") -> ObjectGeometry:
+def centred(
+    name: str, parts: tuple[Part, ...], density: float, version: str = "1"
+) -> ObjectGeometry:
     """An ObjectGeometry whose parts are shifted so the centre of mass is the origin."""
     raw = ObjectGeometry(name=name, parts=parts, density=density, version=version)
     offset = -raw.com()

@@ -101,7 +101,9 @@ def build_mjcf(hand: HandSpec, geometry: ObjectGeometry, object_pos: tuple[float
     lo, hi = -hand.torque_limit, hand.torque_limit
     for i in range(hand.n_fingers):
         for joint, rng in zip(
-            ("roll", "flex1", "flex2"), (hand.roll_range, hand.flex1_range, hand.flex2_range)
+            ("roll", "flex1", "flex2"),
+            (hand.roll_range, hand.flex1_range, hand.flex2_range),
+            strict=True,
         ):
             actuators.append(
                 f'<position name="f{i}_{joint}" joint="f{i}_{joint}" kp="{hand.kp!r}" '
