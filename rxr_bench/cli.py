@@ -108,6 +108,41 @@ def cmd_run(args: argparse.Namespace) -> int:
     raise RxrBenchError("the training pipeline is not part of this version of rxr-bench yet")
 
 
+def cmd_check_sim(args: argparse.Namespace) -> int:
+    from rxr_bench.build import build_simulator, parse_options
+    from rxr_bench.checks import run_sim_checks
+
+    registry = get_registry()
+    options = parse_options(registry.get("simulator", args.simulator), args.sim_option)
+    sim = build_simulator(registry, args.simulator, args.object, options=options)
+    try:
+        report = run_sim_checks(sim)
+    finally:
+        sim.close()
+    if args.json:
+        print(json.dumps(report.as_dict(), indent=2))
+    else:
+        figures = report.figures
+        grasp = figures["grasp"]
+        print(f"{report.simulator} / {report.object}")
+        print(f"  fingertip kinematics error  {figures['fingertip_max_error_m']:.2e} m")
+        print(
+            f"  mass / inertia rel. error   {figures['mass_rel_error']:.1e} / "
+            f"{figures['inertia_rel_error']:.1e}"
+        )
+        print(
+            f"  grasp over {grasp['seconds']} s            min height {grasp['min_height']:.4f} m "
+            f"(drop below {grasp['drop_height']:.4f}), tips in contact "
+            f"{grasp['tips_in_contact_start']} -> {grasp['tips_in_contact_end']}"
+        )
+        print(f"  determinism                 {figures['determinism']}")
+        print(f"  noisy control               {figures['noisy_control']}")
+        print(f"  physics steps/s             {figures['physics_steps_per_s']:.0f}")
+        for name, ok in report.passed.items():
+            print(f"  {'PASS' if ok else 'FAIL'}  {name}")
+    return 0 if report.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="rxr-bench",
@@ -149,6 +184,26 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--json", action="store_true", help="print the result as JSON")
     run.set_defaults(handler=cmd_run)
+
+    check = sub.add_parser(
+        "check-sim",
+        help="run the model checks on one simulator backend and object",
+        description="Check a backend against the benchmark definitions: fingertip kinematics, "
+        "object mass and inertia, the initial grasp holding for 2 s palm down, determinism "
+        "(repeat and restore), 1 s of noisy control without warnings, and speed. Exits 1 if "
+        "any check fails.",
+    )
+    check.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
+    check.add_argument("--object", required=True, help="object name: sphere, cube, ..., U")
+    check.add_argument(
+        "--sim-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="simulator option, repeatable (see 'rxr-bench plugins --kind simulator')",
+    )
+    check.add_argument("--json", action="store_true", help="print the figures as JSON")
+    check.set_defaults(handler=cmd_check_sim)
     return parser
 
 

@@ -172,6 +172,10 @@ class Simulator(ABC):
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release engine resources (threads, clients, processes)."""
 
+    def warning_counts(self) -> dict[str, int]:
+        """Engine warnings raised since construction, by name (empty if the engine has none)."""
+        return {}
+
     # -- shared --------------------------------------------------------------------------
     def step(
         self, states: np.ndarray, targets: np.ndarray, *, record_substeps: bool = False

@@ -74,6 +74,16 @@ class MujocoSimulator(Simulator):
     def close(self) -> None:
         self.pool.close()
 
+    def warning_counts(self) -> dict[str, int]:
+        counts: dict[str, int] = {}
+        names = [n for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")]
+        for data in self.datas:
+            for name in names:
+                number = int(data.warning[int(getattr(mujoco.mjtWarning, name))].number)
+                if number:
+                    counts[name] = counts.get(name, 0) + number
+        return counts
+
     def fingertips(self, q: np.ndarray) -> np.ndarray:
         data = self.datas[0]
         data.qpos[: self.hand.n_joints] = q
