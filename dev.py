@@ -3,6 +3,7 @@
 
     python3 dev.py run    # the main job on the small default (creates .venv on first use)
     python3 dev.py test   # lint, format check and the test suite (creates .venv on first use)
+    python3 dev.py bench  # the speed benchmarks (ratios against baselines measured alongside)
 
 Each command is complete by itself on a fresh machine with nothing but Python 3.11: it creates
 ``.venv``, installs the project (editable) with its development extras, and reinstalls only
@@ -83,14 +84,16 @@ def run_tests(extra: list[str]) -> int:
 
 
 def main(argv: list[str]) -> int:
-    if not argv or argv[0] not in ("run", "test"):
+    if not argv or argv[0] not in ("run", "test", "bench"):
         print(__doc__.strip().splitlines()[0], file=sys.stderr)
-        print("usage: python3 dev.py {run,test} [ARGS...]", file=sys.stderr)
+        print("usage: python3 dev.py {run,test,bench} [ARGS...]", file=sys.stderr)
         return 2
     ensure_env()
     command, extra = argv[0], argv[1:]
     if command == "test":
         return run_tests(extra)
+    if command == "bench":
+        return call([tool("pytest"), "benchmarks", "-s", *extra])
     return call([tool(MAIN_JOB[0]), *MAIN_JOB[1:], *extra])
 
 

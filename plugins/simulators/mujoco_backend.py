@@ -173,6 +173,7 @@ class MujocoSimulator(Simulator):
             if not np.all(np.isfinite(states[b])):
                 continue
             mujoco.mj_setState(self.model, data, states[b, : self.n_full], FULLPHYSICS)
+            data.ctrl[:] = states[b, self._setpoint] + self._offsets  # not in FULLPHYSICS
             mujoco.mj_forward(self.model, data)
             sensors = data.sensordata
             for i, adr in enumerate(self._tip_sensor):

@@ -1,0 +1,207 @@
+"""The hand, the objects and both physics backends, on the real engines."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from rxr_bench.build import build_simulator, load_object
+from rxr_bench.checks import (
+    determinism,
+    hold_grasp,
+    inertia_errors,
+    kinematics_error,
+    noisy_control,
+    random_joint_configs,
+)
+from rxr_bench.control import setpoint_profile
+from rxr_bench.errors import UnknownComponentError, UsageError
+from rxr_bench.hand import HAND, finger_ik, fingertip_positions
+from rxr_bench.plugins import get_registry
+from rxr_bench.simulator import PhysicsParams, Simulator
+
+OBJECTS = ["sphere", "cube", "cylinder", "cuboid", "cuboid_long", "L", "U"]
+BACKENDS = ["mujoco", "pybullet"]
+
+
+@pytest.fixture(scope="module")
+def sims():
+    cache: dict[tuple[str, str], Simulator] = {}
+
+    def get(backend: str, obj: str) -> Simulator:
+        if (backend, obj) not in cache:
+            cache[backend, obj] = build_simulator(get_registry(), backend, obj)
+        return cache[backend, obj]
+
+    yield get
+    for sim in cache.values():
+        sim.close()
+
+
+def test_fingertip_positions_agree_between_backends_for_100_configurations(sims) -> None:
+    mujoco, pybullet = sims("mujoco", "cube"), sims("pybullet", "cube")
+    configs = random_joint_configs(mujoco, 100, seed=7)
+    worst = max(float(np.abs(mujoco.fingertips(q) - pybullet.fingertips(q)).max()) for q in configs)
+    assert worst < 1e-6
+    assert kinematics_error(mujoco) < 1e-6
+    assert kinematics_error(pybullet) < 1e-6
+
+
+@pytest.mark.parametrize("obj", OBJECTS)
+def test_object_mass_and_inertia_agree_between_backends(sims, obj: str) -> None:
+    (m1, i1), (m2, i2) = (
+        sims("mujoco", obj).object_inertia(),
+        sims("pybullet", obj).object_inertia(),
+    )
+    assert abs(m1 - m2) / m1 < 1e-6
+    assert np.abs(i1 - i2).max() / np.abs(i1).max() < 1e-6
+    for backend in BACKENDS:
+        assert max(inertia_errors(sims(backend, obj))) < 1e-6
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("obj", OBJECTS)
+def test_initial_grasp_holds_for_two_seconds_palm_down(sims, backend: str, obj: str) -> None:
+    sim = sims(backend, obj)
+    report = hold_grasp(sim, seconds=2.0)
+    assert report["held"], report
+    assert report["min_height"] > sim.grasp.drop_height
+    assert report["tips_in_contact_start"] >= 3
+    assert report["tips_in_contact_end"] >= 3
+    assert report["non_tip_contacts_start"] == 0
+    assert sim.params.gravity == pytest.approx(-9.81)  # the settle restored gravity
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("obj", OBJECTS)
+def test_one_second_of_noisy_control_raises_no_warnings(sims, backend: str, obj: str) -> None:
+    report = noisy_control(sims(backend, obj), seconds=1.0, sigma=0.1, batch=3)
+    assert report == {"diverged": 0, "warnings": {}}
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_same_inputs_give_identical_results_and_restoring_changes_nothing(
+    sims, backend: str
+) -> None:
+    report = determinism(sims(backend, "U"), batch=3, periods=4)
+    assert report["repeat_identical"]
+    assert report["restore_identical"], report
+
+
+def test_mujoco_results_do_not_depend_on_thread_count_or_batch_neighbours() -> None:
+    registry = get_registry()
+    one = build_simulator(registry, "mujoco", "cube", options={"nthread": 0})
+    two = build_simulator(registry, "mujoco", "cube", options={"nthread": 2})
+    try:
+        states = np.repeat(one.initial_state()[None], 4, axis=0)
+        actions = one.readout(states).setpoint[:, None] + np.random.default_rng(3).normal(
+            0, 0.2, (4, 3, 15)
+        )
+        alone = one.step(states[:1], actions[:1]).states
+        batched = two.step(states, actions).states
+        assert np.array_equal(alone[0], batched[0])
+    finally:
+        one.close()
+        two.close()
+
+
+def test_pybullet_restore_in_a_fresh_client_continues_exactly() -> None:
+    registry = get_registry()
+    a = build_simulator(registry, "pybullet", "L")
+    b = build_simulator(registry, "pybullet", "L")
+    try:
+        start = np.repeat(a.initial_state()[None], 2, axis=0)
+        actions = a.readout(start).setpoint[:, None] + np.random.default_rng(5).normal(
+            0, 0.15, (2, 4, 15)
+        )
+        straight = a.step(start, actions).states
+        resumed = b.step(straight[:, 1], actions[:, 2:]).states
+        assert np.array_equal(resumed, straight[:, 2:])
+    finally:
+        a.close()
+        b.close()
+
+
+def test_divergent_states_are_reported_never_returned_as_valid(sims) -> None:
+    for backend in BACKENDS:
+        sim = sims(backend, "cube")
+        start = sim.readout(sim.initial_state())
+        exploding = sim.make_state(
+            start.q[0], start.object_pos[0], start.object_quat[0], object_linvel=[1e3, 0, 0]
+        )
+        result = sim.step(exploding[None], start.setpoint[:, None])
+        assert result.diverged.tolist() == [True], backend
+        assert np.isnan(result.states).all()
+
+
+def test_gravity_is_a_parameter(sims) -> None:
+    sim = sims("mujoco", "sphere")
+    start = sim.readout(sim.initial_state())
+    q_open = sim.grasp.q_open
+    free = sim.make_state(q_open, start.object_pos[0], start.object_quat[0])
+    try:
+        sim.set_gravity(0.0)
+        floating = sim.readout(sim.step(free[None], q_open[None, None]).states[0])
+        assert floating.object_pos[0, 2] == pytest.approx(start.object_pos[0, 2], abs=1e-9)
+    finally:
+        sim.set_gravity(-9.81)
+    falling = sim.readout(sim.step(free[None], q_open[None, None]).states[0])
+    assert falling.object_pos[0, 2] < start.object_pos[0, 2] - 0.04
+
+
+def test_readout_reports_fingertip_contacts_and_forces(sims) -> None:
+    for backend in BACKENDS:
+        sim = sims(backend, "cylinder")
+        grasp = sim.readout(sim.initial_state())
+        assert grasp.tip_contact.all()
+        # Every fingertip pushes the object towards the palm axis, and together they hold
+        # its weight.
+        for i in range(5):
+            angle = HAND.finger_angle(i)
+            radial = np.array([math.cos(angle), math.sin(angle), 0.0])
+            assert grasp.tip_force[0, i] @ radial < -0.5
+        weight = sim.geometry.mass * 9.81
+        assert grasp.tip_force[0, :, 2].sum() == pytest.approx(weight, rel=0.15), backend
+
+
+def test_bad_input_names_the_expected_shape_or_valid_names(sims) -> None:
+    sim = sims("mujoco", "cube")
+    with pytest.raises(UsageError, match=r"shape \(B, 74\) or \(74,\); got \(3, 10\)"):
+        sim.step(np.zeros((3, 10)), np.zeros((3, 1, 15)))
+    good = sim.initial_state()[None]
+    with pytest.raises(UsageError, match=r"targets must have shape \(B=1, T, 15\); got \(1, 2\)"):
+        sim.step(good, np.zeros((1, 2)))
+    with pytest.raises(UsageError, match="NaN"):
+        sim.step(good, np.full((1, 1, 15), np.nan))
+    with pytest.raises(UnknownComponentError, match="did you mean 'cube'"):
+        load_object(get_registry(), "cubee")
+    with pytest.raises(UsageError, match="latency must be within"):
+        build_simulator(get_registry(), "mujoco", "cube", params=PhysicsParams(latency=0.5))
+    with pytest.raises(UsageError, match="joint_offsets has 3 values; expected 15"):
+        PhysicsParams(joint_offsets=(0.1, 0.1, 0.1)).validate(HAND)
+
+
+def test_analytic_inverse_kinematics_round_trips() -> None:
+    flex1, flex2 = finger_ik(radius=0.04, depth=0.075)
+    q = np.zeros(15)
+    q[1:3] = flex1, flex2
+    tip = fingertip_positions(q)[0]
+    assert math.hypot(tip[0], tip[1]) == pytest.approx(0.04, abs=1e-12)
+    assert tip[2] == pytest.approx(-0.075, abs=1e-12)
+    with pytest.raises(ValueError, match="unreachable"):
+        finger_ik(radius=0.0, depth=0.5)
+
+
+def test_setpoint_profile_applies_latency_then_the_velocity_limit() -> None:
+    setpoint = np.zeros((1, 1))
+    profile = setpoint_profile(
+        setpoint, setpoint, np.ones((1, 2, 1)), substeps=5, physics_dt=0.1,
+        velocity_limit=2.0, latency_steps=2,
+    )  # fmt: skip
+    # Two steps of latency (still at the old target), then 0.2 per step towards 1.
+    assert profile[0, 0, :, 0].tolist() == pytest.approx([0.0, 0.0, 0.2, 0.4, 0.6])
+    assert profile[0, 1, :, 0].tolist() == pytest.approx([0.8, 1.0, 1.0, 1.0, 1.0])
+    unlimited = setpoint_profile(setpoint, setpoint, np.ones((1, 1, 1)), 5, 0.1)
+    assert unlimited[0, 0, :, 0].tolist() == [1.0] * 5
