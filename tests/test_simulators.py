@@ -205,3 +205,57 @@ def test_setpoint_profile_applies_latency_then_the_velocity_limit() -> None:
     assert profile[0, 1, :, 0].tolist() == pytest.approx([0.8, 1.0, 1.0, 1.0, 1.0])
     unlimited = setpoint_profile(setpoint, setpoint, np.ones((1, 1, 1)), 5, 0.1)
     assert unlimited[0, 0, :, 0].tolist() == [1.0] * 5
+
+
+def test_pybullet_worker_processes_give_the_inline_results() -> None:
+    registry = get_registry()
+    inline = build_simulator(registry, "pybullet", "cube")
+    pooled = build_simulator(registry, "pybullet", "cube", options={"nworkers": 2})
+    try:
+        states = np.repeat(inline.initial_state()[None], 3, axis=0)
+        actions = inline.readout(states).setpoint[:, None] + np.random.default_rng(9).normal(
+            0, 0.1, (3, 2, 15)
+        )
+        assert np.array_equal(
+            pooled.step(states, actions).states, inline.step(states, actions).states
+        )
+    finally:
+        inline.close()
+        pooled.close()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_physics_parameters_reach_the_engine(backend: str) -> None:
+    registry = get_registry()
+    offsets = tuple(0.05 if j % 3 == 1 else 0.0 for j in range(15))
+    params = PhysicsParams(torque_limit=0.5, joint_offsets=offsets, friction_scale=0.8)
+    sim = build_simulator(registry, backend, "cube", params=params)
+    nominal = build_simulator(registry, backend, "cube")
+    try:
+        # A free hand (object out of reach, no gravity) at rest: the encoders read the
+        # commanded setpoint while the joints themselves sit at setpoint + offset.
+        q = sim.grasp.q_open
+        far = np.array([0.0, 0.0, -1.0])
+        states = []
+        for s in (sim, nominal):
+            s.set_gravity(0.0)
+            free = s.make_state(q, far, np.array([1.0, 0, 0, 0]))
+            states.append(s.step(free[None], np.repeat(q[None, None], 10, axis=1)).states[0, -1])
+            s.set_gravity(-9.81)
+        assert np.abs(sim.readout(states[0]).q - q).max() < 1e-3
+        assert np.abs(nominal.readout(states[1]).q - q).max() < 1e-3
+        assert np.abs(states[0] - states[1]).max() > 0.04  # the raw joint positions differ
+        # A 1.5 rad setpoint step on every flexion-1 joint: held to 0.5 N·m the joints lag
+        # the nominal hand's (3 N·m) after one control period.
+        step = q.copy()
+        step[1::3] += 1.5
+        lag = []
+        for s, start in zip((sim, nominal), states, strict=True):
+            s.set_gravity(0.0)
+            moved = s.readout(s.step(start[None], step[None, None]).states[0]).q[0]
+            s.set_gravity(-9.81)
+            lag.append(float(np.abs(step - moved)[1::3].max()))
+        assert lag[0] > lag[1] + 0.1, lag
+    finally:
+        sim.close()
+        nominal.close()
