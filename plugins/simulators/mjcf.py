@@ -7,9 +7,9 @@ MuJoCo settings and why:
 - elliptic friction cones with ``impratio`` 10: with the default pyramidal cones a prototype
   fingertip grasp crept and the U slid out; elliptic cones with impratio ~10 held;
 - ``implicitfast`` integration: stable with the actuators' velocity gain at 2 ms;
-- warm-starting of the constraint solver disabled: then the physics state alone (time, qpos,
-  qvel) fixes the future bit for bit, whichever path a state was reached by, so a tree node
-  or a restored state continues exactly as a straight-through run would;
+- the constraint solver's warm start is not part of the exchanged state: the backend starts
+  every control period from a zero warm start (see ``mujoco_backend.py``), so the state at a
+  period boundary alone fixes the future bit for bit;
 - hand geoms collide only with the object (contype/conaffinity), not with each other.
 """
 
@@ -127,9 +127,7 @@ def build_mjcf(hand: HandSpec, geometry: ObjectGeometry, object_pos: tuple[float
     return f"""<mujoco model={name}>
   <compiler angle="radian" autolimits="true"/>
   <option timestep="{hand.physics_dt!r}" integrator="implicitfast" cone="elliptic" impratio="10"
-          gravity="0 0 -9.81">
-    <flag warmstart="disable"/>
-  </option>
+          gravity="0 0 -9.81"/>
   <visual><global offwidth="640" offheight="480"/></visual>
   <worldbody>
     <light pos="0 0 0.5" dir="0 0 -1"/>

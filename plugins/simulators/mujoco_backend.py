@@ -5,11 +5,15 @@ State layout (``state_size`` = 1 + nq + nv + 2 * 15 = 74):
     [ mjSTATE_FULLPHYSICS: time, qpos (15 joints, object pos 3, quat 4), qvel (15, lin 3,
       ang 3 in the object frame) | setpoint (15) | target (15) ]
 
-``setpoint`` and ``target`` are the controllers' state (see :mod:`rxr_bench.control`); the
-solver's warm start is disabled in the model, so this vector alone fixes the future bit for
-bit. Steps always run through one reusable ``mujoco.rollout.Rollout`` thread pool: a result
-is reproducible through the same stepping path (``mj_step`` in a Python loop differs from
-``rollout`` by ~1e-11 after 150 steps), so there is only one path.
+``setpoint`` and ``target`` are the controllers' state (see :mod:`rxr_bench.control`).
+
+One stepping path. Every control period is one ``rollout`` call on a reusable thread pool,
+started from a zero solver warm start; within the period the solver warm-starts as usual.
+So the vector at a period boundary alone fixes the future bit for bit: a state restored from
+a tree node continues exactly as a straight-through run would (and a period costs ~1.6x less
+than with warm-starting disabled altogether, measured on this hand). Results are reproducible
+only through this path: ``mj_step`` in a Python loop differs from ``rollout`` by ~1e-11
+after 150 steps.
 """
 
 from __future__ import annotations
@@ -26,6 +30,8 @@ from rxr_bench.simulator import MAX_SPEED, PhysicsParams, Readout, Simulator, St
 from rxr_bench_plugins.simulators.mjcf import build_mjcf
 
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
+CTRL = mujoco.mjtState.mjSTATE_CTRL.value
+SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
 class MujocoSimulator(Simulator):
@@ -46,8 +52,12 @@ class MujocoSimulator(Simulator):
             limit = self.params.torque_limit
             self.model.actuator_forcerange[:] = np.array([-limit, limit])
         self._apply_gravity()
+        # Sensors are only read by readout(), which switches them on for its mj_forward;
+        # computing them on every physics step of a rollout would cost ~15% for nothing.
+        self.model.opt.disableflags |= SENSOR_OFF
         self.nthread = max(0, int(nthread))
         self.datas = [mujoco.MjData(self.model) for _ in range(max(1, self.nthread))]
+        self.readout_data = mujoco.MjData(self.model)
         self.pool = mujoco.rollout.Rollout(nthread=self.nthread)
         self.n_full = mujoco.mj_stateSize(self.model, FULLPHYSICS)
         nq, nv, nj = self.model.nq, self.model.nv, hand.n_joints
@@ -144,9 +154,30 @@ class MujocoSimulator(Simulator):
             self.params.velocity_limit,
             self.params.latency_steps(hand),
         )
-        control = (profile + self._offsets).reshape(batch, periods * n, hand.n_joints)
-        initial = np.ascontiguousarray(states[:, : self.n_full])
-        full, _ = self.pool.rollout(self.model, self.datas, initial, control, skip_checks=False)
+        control = profile + self._offsets
+        full = np.empty((batch, periods, n, self.n_full))
+        # rollout writes into contiguous buffers; inputs are checked above, so skip its checks
+        period = np.empty((batch, n, self.n_full))
+        sensordata = np.empty((batch, n, self.model.nsensordata))
+        start = np.array(states[:, : self.n_full], order="C")
+        warmstart = np.zeros((batch, self.model.nv))
+        models = [self.model] * batch
+        for t in range(periods):
+            self.pool.rollout(
+                models,
+                self.datas,
+                start,
+                np.ascontiguousarray(control[:, t]),
+                initial_warmstart=warmstart,
+                state=period,
+                sensordata=sensordata,
+                nstep=n,
+                control_spec=CTRL,
+                skip_checks=True,
+            )
+            full[:, t] = period
+            start[:] = period[:, -1]
+        full = full.reshape(batch, periods * n, self.n_full)
         boundary = full[:, n - 1 :: n]
         out = np.empty((batch, periods, self.state_size))
         out[..., : self.n_full] = boundary
@@ -166,9 +197,10 @@ class MujocoSimulator(Simulator):
     def _readout(self, states: np.ndarray) -> Readout:
         batch = states.shape[0]
         nj = self.hand.n_joints
-        data = self.datas[0]
+        data = self.readout_data
         tip_force = np.full((batch, 5, 3), np.nan)
         non_tip = np.zeros(batch, dtype=int)
+        self.model.opt.disableflags &= ~SENSOR_OFF
         for b in range(batch):
             if not np.all(np.isfinite(states[b])):
                 continue
@@ -179,6 +211,7 @@ class MujocoSimulator(Simulator):
             for i, adr in enumerate(self._tip_sensor):
                 tip_force[b, i] = sensors[adr + 1 : adr + 4] if sensors[adr] > 0 else 0.0
             non_tip[b] = int(sum(sensors[adr] for adr in self._touch_sensors))
+        self.model.opt.disableflags |= SENSOR_OFF
         qpos, qvel = states[:, self._qpos], states[:, self._qvel]
         quat = qpos[:, nj + 3 : nj + 7]
         magnitude = np.linalg.norm(tip_force, axis=-1)
