@@ -15,3 +15,13 @@ SUITE_VERSION = "0.1"
 computes; results from different suite versions never share a leaderboard cell."""
 
 __all__ = ["SUITE_VERSION", "__version__", "hookimpl"]
+
+
+def _register_official_envs() -> None:
+    """Make ``gymnasium.make("rxr_bench/Gait-U-v0")`` work after ``import rxr_bench``."""
+    from rxr_bench.envs import OFFICIAL_OBJECTS, OFFICIAL_TASKS, register_gymnasium_envs
+
+    register_gymnasium_envs(OFFICIAL_TASKS, OFFICIAL_OBJECTS)
+
+
+_register_official_envs()

@@ -1,4 +1,7 @@
-"""Built-in tasks: finger-gaiting, go-to-root and arbitrary reorientation (paper sec. 5.1)."""
+"""Built-in tasks: finger-gaiting, go-to-root and arbitrary reorientation (paper sec. 5.1).
+
+One module each; the factory of each is its :class:`rxr_bench.task.Task` subclass.
+"""
 
 from __future__ import annotations
 
@@ -14,14 +17,14 @@ def register_tasks(register: Callable[[TaskSpec], None]) -> None:
         TaskSpec(
             name="gait",
             description="Finger-gaiting: rotate the object about the hand's z axis",
-            factory=None,
+            factory="rxr_bench_plugins.tasks.gait:Gait",
         )
     )
     register(
         TaskSpec(
             name="g2r",
             description="Go-to-root: reorient the object to the tree's root orientation",
-            factory=None,
+            factory="rxr_bench_plugins.tasks.g2r:GoToRoot",
             goal_conditioned=True,
         )
     )
@@ -29,7 +32,7 @@ def register_tasks(register: Callable[[TaskSpec], None]) -> None:
         TaskSpec(
             name="reorient",
             description="Arbitrary reorientation to a goal orientation given at reset",
-            factory=None,
+            factory="rxr_bench_plugins.tasks.reorient:Reorient",
             goal_conditioned=True,
         )
     )

@@ -1,0 +1,71 @@
+"""Finger-gaiting: rotate the object about the hand's z axis (paper sec. 5.1).
+
+Reward per control step (0.1 s), the paper's terms plus what keeps a grasp worth holding:
+
+    r = W_ROTATION * clip(dpsi, -ROTATION_CLIP, ROTATION_CLIP) / dt     rotation about +z
+      + ALIVE * 1[>= 3 fingertips touch]                                 holding pays
+      - W_VELOCITY * |v_object|                                          translation
+      - W_DRIFT * max(0, |p - p_0| - DRIFT_FREE)                         drift from start
+      - W_NON_TIP * min(non-fingertip contacts, 3)                       palm / link touches
+    and DROP_PENALTY (-10) instead, on the step that drops the object (episode ends).
+
+Checked against a prototype's failure modes (tests/test_tasks.py replays each):
+- "twist ~1 rad then crash paid more than holding on": a 1 rad twist earns at most 10, then
+  the drop costs 10 and forfeits the alive bonus of the remaining steps, so over an episode
+  holding still (~+20) beats twisting and dropping (~+2), and gaiting beats both;
+- "holding still scored worse than twisting because of the drift penalty on slow creep":
+  drift within DRIFT_FREE (1 cm) is free, so a grasp that creeps a few millimetres still
+  earns the full alive bonus;
+- "terminating on any palm or link contact ended >= 88% of episodes within a second": such
+  contact is penalised a little per step, never terminal.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from rxr_bench.simulator import Readout
+from rxr_bench.task import MIN_TIPS_FOR_GRASP, EpisodeVars, Task
+
+ROTATION_CLIP = 0.1
+"""rad per step: rotation rate is rewarded up to 1 rad/s (the paper's real hand turned at
+0.24-0.44 rad/s), so flicking the object earns no more than turning it steadily."""
+W_ROTATION = 1.0
+ALIVE = 0.2
+"""Per step while at least three fingertips touch: 20 over a 10 s episode, twice what a 1 rad
+twist earns, so staying in a good grasp pays."""
+W_VELOCITY = 2.0
+"""Per m/s of object speed: -0.1 at 5 cm/s, the speed of a slipping object."""
+DRIFT_FREE = 0.01
+W_DRIFT = 20.0
+"""Per m of drift beyond 1 cm: -0.2 at 2 cm beyond, as much as the alive bonus."""
+W_NON_TIP = 0.1
+EPISODE_STEPS = 100
+"""10 s at 10 Hz: long enough for about half a revolution at the real hand's speed."""
+
+
+class Gait(Task):
+    name = "gait"
+    version = "1"
+    episode_steps = EPISODE_STEPS
+
+    def reward(
+        self,
+        readout: Readout,
+        episodes: EpisodeVars,
+        turn: np.ndarray,
+        error: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        rotation = W_ROTATION * np.clip(turn, -ROTATION_CLIP, ROTATION_CLIP) / dt
+        held = readout.tip_contact.sum(axis=-1) >= MIN_TIPS_FOR_GRASP
+        speed = np.linalg.norm(np.nan_to_num(readout.object_linvel), axis=-1)
+        drift = np.linalg.norm(np.nan_to_num(readout.object_pos - episodes.initial_pos), axis=-1)
+        reward = (
+            rotation
+            + ALIVE * held
+            - W_VELOCITY * speed
+            - W_DRIFT * np.maximum(0.0, drift - DRIFT_FREE)
+            - W_NON_TIP * np.minimum(readout.non_tip_contact, 3)
+        )
+        return reward, np.zeros(len(reward), dtype=bool)

@@ -1,0 +1,227 @@
+"""The task interface: observations, reward, success and termination, over batches.
+
+A task is pure functions of simulator readouts (:class:`~rxr_bench.simulator.Readout`) and of
+per-episode bookkeeping (:class:`EpisodeVars`), so one implementation serves the single
+Gymnasium environment and the batched one. Concrete tasks live in ``plugins/tasks/``, one
+module each, with every constant the paper leaves open chosen and explained there.
+
+Shared conventions:
+
+- actions are setpoint changes, as the paper's IPT labels ``a = beta (q_{k+1} - q_k)`` are:
+  ``target <- target + ACTION_SCALE * clip(a, -1, 1)``, clipped to the joint ranges;
+- quaternions in observations are (w, x, y, z) with w >= 0 (one of the two equal signs);
+- the object is dropped once its centre has moved ``DROP_MARGIN`` along gravity from the
+  initial grasp's height; a dropped or diverged episode terminates;
+- the accumulated rotation about the hand's z axis is the sum of per-step twist angles about z
+  (swing-twist decomposition), so it is unwrapped: two full turns read 4 pi, never 0.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from rxr_bench.grasp import DROP_MARGIN
+from rxr_bench.rotations import quat_angle, quat_conjugate, quat_multiply
+from rxr_bench.simulator import Readout
+
+ACTION_SCALE = 0.15
+"""Largest setpoint change per control step (rad), for an action of magnitude 1. Equal to the
+G-RRT action noise alpha, so one standard deviation of a tree action is a unit policy action;
+at 10 Hz it allows 1.5 rad/s, twice the real hand's 0.6 rad/s limit."""
+DROP_PENALTY = -10.0
+"""Reward on the step that drops the object (all tasks). Larger than what a burst of fast
+rotation can earn before a drop, so dropping never pays (see the gait module)."""
+MIN_TIPS_FOR_GRASP = 3
+"""Three fingertip contacts are the fewest that hold without torsional friction (paper)."""
+
+
+def canonical_quat(q: np.ndarray) -> np.ndarray:
+    """The sign of each quaternion with w >= 0."""
+    q = np.asarray(q, dtype=float)
+    return np.where(q[..., :1] < 0, -q, q)
+
+
+def twist_about_z(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
+    """Rotation angle about world z from ``previous`` to ``current`` (..., 4), in (-pi, pi]."""
+    relative = quat_multiply(current, quat_conjugate(previous))
+    return 2.0 * np.arctan2(relative[..., 3], relative[..., 0])
+
+
+def wrap_angle(angle: np.ndarray) -> np.ndarray:
+    return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
+
+
+@dataclass
+class EpisodeVars:
+    """Per-copy bookkeeping for a batch of episodes (arrays with leading dim N)."""
+
+    initial_pos: np.ndarray
+    previous_quat: np.ndarray
+    rotation_z: np.ndarray
+    goal: np.ndarray
+    previous_error: np.ndarray
+    steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+
+    @classmethod
+    def start(cls, readout: Readout, goal: np.ndarray) -> EpisodeVars:
+        quat = readout.object_quat
+        return cls(
+            initial_pos=readout.object_pos.copy(),
+            previous_quat=quat.copy(),
+            rotation_z=np.zeros(len(quat)),
+            goal=np.asarray(goal, dtype=float).copy(),
+            previous_error=quat_angle(quat, goal),
+            steps=np.zeros(len(quat), dtype=int),
+        )
+
+    def assign(self, index: np.ndarray, other: EpisodeVars) -> None:
+        """Overwrite the episodes at ``index`` (bool mask or integer index) with ``other``."""
+        for name in self.__dataclass_fields__:
+            getattr(self, name)[index] = getattr(other, name)
+
+
+@dataclass
+class StepOutcome:
+    reward: np.ndarray
+    success: np.ndarray
+    dropped: np.ndarray
+    orientation_error: np.ndarray
+    rotation_z: np.ndarray
+
+
+class Task(ABC):
+    """A task. Subclasses set the class attributes and implement the reward."""
+
+    name: str = "task"
+    version: str = "1"
+    episode_steps: int = 100
+    goal_conditioned: bool = False
+    terminate_on_success: bool = False
+    includes_orientation: bool = False
+    """Policy observation includes the current object orientation."""
+    includes_goal: bool = False
+    """Policy observation includes the goal orientation."""
+
+    def policy_size(self, n_joints: int, n_tips: int) -> int:
+        return 2 * n_joints + n_tips + 4 * (self.includes_orientation + self.includes_goal)
+
+    def critic_size(self, n_joints: int, n_tips: int) -> int:
+        return self.policy_size(n_joints, n_tips) + 13 + 3 * n_tips
+
+    def policy_bounds(self, joint_ranges: np.ndarray, n_tips: int) -> tuple[np.ndarray, np.ndarray]:
+        """Lower and upper bounds of the policy observation: joints within +-pi (their
+        limits are soft under contact), setpoints within the joint ranges, contacts 0/1,
+        quaternion components within +-1."""
+        n = len(joint_ranges)
+        quats = 4 * (self.includes_orientation + self.includes_goal)
+        low = np.concatenate(
+            [np.full(n, -np.pi), joint_ranges[:, 0], np.zeros(n_tips), -np.ones(quats)]
+        )
+        high = np.concatenate(
+            [np.full(n, np.pi), joint_ranges[:, 1], np.ones(n_tips), np.ones(quats)]
+        )
+        return low, high
+
+    def policy_observation(self, readout: Readout, goal: np.ndarray) -> np.ndarray:
+        """Paper sec. 5.1: ``[q, q_setpoint, contacts]`` (+ orientation) (+ goal)."""
+        parts = [readout.q, readout.target, readout.tip_contact.astype(float)]
+        if self.includes_orientation:
+            parts.append(canonical_quat(readout.object_quat))
+        if self.includes_goal:
+            parts.append(canonical_quat(goal))
+        return np.concatenate(parts, axis=-1)
+
+    def critic_observation(self, readout: Readout, goal: np.ndarray) -> np.ndarray:
+        """The policy observation plus object pose, object velocity and the net contact force
+        of each fingertip (the paper's privileged critic inputs)."""
+        forces = np.nan_to_num(readout.tip_force).reshape(len(readout.q), -1)
+        return np.concatenate(
+            [
+                self.policy_observation(readout, goal),
+                readout.object_pos,
+                canonical_quat(readout.object_quat),
+                readout.object_linvel,
+                readout.object_angvel,
+                forces,
+            ],
+            axis=-1,
+        )
+
+    def goal_for(self, root_quat: np.ndarray, rng: np.random.Generator, n: int) -> np.ndarray:
+        """Goal orientations for ``n`` new episodes (default: the root orientation)."""
+        return np.repeat(np.asarray(root_quat, dtype=float)[None], n, axis=0)
+
+    def evaluate(
+        self,
+        readout: Readout,
+        episodes: EpisodeVars,
+        gravity_sign: float,
+        diverged: np.ndarray,
+        dt: float,
+    ) -> StepOutcome:
+        """Advance the bookkeeping by one step and score it."""
+        quat = np.where(diverged[:, None], episodes.previous_quat, readout.object_quat)
+        turn = twist_about_z(episodes.previous_quat, quat)
+        episodes.rotation_z = episodes.rotation_z + turn
+        episodes.previous_quat = quat
+        fall = gravity_sign * (readout.object_pos[:, 2] - episodes.initial_pos[:, 2])
+        dropped = diverged | ~np.isfinite(fall) | (np.nan_to_num(fall, nan=-1.0) < -DROP_MARGIN)
+        error = quat_angle(quat, episodes.goal)
+        reward, success = self.reward(readout, episodes, turn, error, dt)
+        reward = np.where(dropped, DROP_PENALTY, reward)
+        success = success & ~dropped
+        episodes.previous_error = error
+        episodes.steps = episodes.steps + 1
+        return StepOutcome(reward, success, dropped, error, episodes.rotation_z.copy())
+
+    @abstractmethod
+    def reward(
+        self,
+        readout: Readout,
+        episodes: EpisodeVars,
+        turn: np.ndarray,
+        error: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(reward, success) for one step; ``episodes.previous_error`` is still Δ_{t-1}."""
+
+
+class GoalTask(Task):
+    """g2r and reorient: ``c * clip(Δ_t - Δ_{t-1}, -eps, eps) + c_success * 1[success]``."""
+
+    goal_conditioned = True
+    terminate_on_success = True
+    includes_orientation = True
+    # Set by the concrete task module, with the reason for each value.
+    c: float
+    epsilon: float
+    c_success: float
+    orientation_threshold: float
+    joint_speed_threshold: float
+    object_speed_threshold: float
+    object_angular_speed_threshold: float
+
+    def success(self, readout: Readout, error: np.ndarray) -> np.ndarray:
+        """All four criteria of the paper (sec. 5.1)."""
+        return (
+            (error < self.orientation_threshold)
+            & (np.linalg.norm(readout.qd, axis=-1) < self.joint_speed_threshold)
+            & (np.linalg.norm(readout.object_linvel, axis=-1) < self.object_speed_threshold)
+            & (np.linalg.norm(readout.object_angvel, axis=-1) < self.object_angular_speed_threshold)
+        )
+
+    def reward(
+        self,
+        readout: Readout,
+        episodes: EpisodeVars,
+        turn: np.ndarray,
+        error: np.ndarray,
+        dt: float,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        progress = np.clip(error - episodes.previous_error, -self.epsilon, self.epsilon)
+        success = self.success(readout, error)
+        return self.c * progress + self.c_success * success, success
