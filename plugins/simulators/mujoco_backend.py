@@ -57,7 +57,6 @@ class MujocoSimulator(Simulator):
         self.model.opt.disableflags |= SENSOR_OFF
         self.nthread = max(0, int(nthread))
         self.datas = [mujoco.MjData(self.model) for _ in range(max(1, self.nthread))]
-        self.readout_data = mujoco.MjData(self.model)
         self.pool = mujoco.rollout.Rollout(nthread=self.nthread)
         self.n_full = mujoco.mj_stateSize(self.model, FULLPHYSICS)
         nq, nv, nj = self.model.nq, self.model.nv, hand.n_joints
@@ -67,6 +66,7 @@ class MujocoSimulator(Simulator):
         self._target = slice(self.n_full + nj, self.n_full + 2 * nj)
         self._offsets = self.params.offsets(hand)
         self._tip_sensor = [self.model.sensor(f"f{i}_tip_force").adr[0] for i in range(5)]
+        self._tip_force_index = np.array([[a + 1, a + 2, a + 3] for a in self._tip_sensor]).ravel()
         self._touch_sensors = [
             self.model.sensor(i).adr[0]
             for i in range(self.model.nsensor)
@@ -197,21 +197,30 @@ class MujocoSimulator(Simulator):
     def _readout(self, states: np.ndarray) -> Readout:
         batch = states.shape[0]
         nj = self.hand.n_joints
-        data = self.readout_data
         tip_force = np.full((batch, 5, 3), np.nan)
         non_tip = np.zeros(batch, dtype=int)
-        self.model.opt.disableflags &= ~SENSOR_OFF
-        for b in range(batch):
-            if not np.all(np.isfinite(states[b])):
-                continue
-            mujoco.mj_setState(self.model, data, states[b, : self.n_full], FULLPHYSICS)
-            data.ctrl[:] = states[b, self._setpoint] + self._offsets  # not in FULLPHYSICS
-            mujoco.mj_forward(self.model, data)
-            sensors = data.sensordata
-            for i, adr in enumerate(self._tip_sensor):
-                tip_force[b, i] = sensors[adr + 1 : adr + 4] if sensors[adr] > 0 else 0.0
-            non_tip[b] = int(sum(sensors[adr] for adr in self._touch_sensors))
-        self.model.opt.disableflags |= SENSOR_OFF
+        valid = np.flatnonzero(np.all(np.isfinite(states), axis=1))
+        if len(valid):
+            # A one-step rollout records the sensors of its initial state (computed by the
+            # step's mj_forward before integrating): mj_forward for the whole batch, in C,
+            # on the thread pool.
+            ctrl = states[valid][:, None, self._setpoint] + self._offsets
+            self.model.opt.disableflags &= ~SENSOR_OFF
+            try:
+                _, sensors = self.pool.rollout(
+                    self.model,
+                    self.datas,
+                    np.ascontiguousarray(states[valid, : self.n_full]),
+                    np.ascontiguousarray(ctrl),
+                    initial_warmstart=np.zeros((len(valid), self.model.nv)),
+                )
+            finally:
+                self.model.opt.disableflags |= SENSOR_OFF
+            sensors = sensors[:, 0]
+            found = sensors[:, self._tip_sensor] > 0
+            forces = sensors[:, self._tip_force_index].reshape(-1, 5, 3)
+            tip_force[valid] = np.where(found[..., None], forces, 0.0)
+            non_tip[valid] = sensors[:, self._touch_sensors].sum(axis=1).astype(int)
         qpos, qvel = states[:, self._qpos], states[:, self._qvel]
         quat = qpos[:, nj + 3 : nj + 7]
         magnitude = np.linalg.norm(tip_force, axis=-1)
