@@ -13,8 +13,10 @@ import sys
 from collections.abc import Sequence
 from typing import NoReturn
 
+import numpy as np
+
 from rxr_bench import SUITE_VERSION, __version__
-from rxr_bench.errors import RxrBenchError
+from rxr_bench.errors import RxrBenchError, UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.registry import Registry, kind_label
 from rxr_bench.resolve import RunRequest, resolve_run
@@ -143,6 +145,101 @@ def cmd_check_sim(args: argparse.Namespace) -> int:
     return 0 if report.ok else 1
 
 
+def _downsample(values: list, points: int = 200) -> list:
+    if len(values) <= points:
+        return values
+    index = np.linspace(0, len(values) - 1, points).round().astype(int)
+    return [values[i] for i in index]
+
+
+def cmd_tree(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from rxr_bench.build import build_simulator
+    from rxr_bench.tree.cache import grow_or_load, hold_shares
+    from rxr_bench.tree.grrt import TreeParams
+    from rxr_bench.tree.space import space_for_task
+    from rxr_bench.tree.store import TreeStore
+
+    registry = get_registry()
+    registry.get("task", args.task)
+    if args.nodes < 1 or args.kmax < 1 or args.alpha <= 0:
+        raise UsageError("--nodes and --kmax must be at least 1 and --alpha positive")
+    sim = build_simulator(registry, args.simulator, args.object)
+    params = TreeParams(
+        space=space_for_task(args.task),
+        kmax=args.kmax,
+        alpha=args.alpha,
+        seed=args.seed,
+        speed_limit=args.speed_limit,
+    )
+    store = TreeStore(Path(args.cache)) if args.cache else TreeStore()
+    try:
+        result = grow_or_load(sim, params, args.nodes, store, progress=not args.no_progress)
+        summary = {
+            "object": args.object,
+            "task": args.task,
+            "simulator": args.simulator,
+            "params": params.as_dict(),
+            "cache_path": str(result.path),
+            "key": result.key,
+            "loaded_nodes": result.loaded_nodes,
+            "complete": result.complete,
+            **result.stats,
+        }
+        summary["history"] = {k: _downsample(v) for k, v in summary["history"].items()}
+        if args.hold_sample > 0:
+            summary["hold_shares"] = hold_shares(
+                sim, result.tree, sample=args.hold_sample, speed_limit=args.speed_limit
+            )
+    finally:
+        sim.close()
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"tree {summary['key']} ({args.object}, {args.task}, {args.simulator})")
+        print(f"  cache            {summary['cache_path']}")
+        print(f"  nodes            {summary['nodes']} ({summary['loaded_nodes']} from cache)")
+        print(f"  expansions       {summary['expansions_attempted']}")
+        rate = summary["nodes_per_second"]
+        print(f"  growth           {summary['seconds']:.1f} s, {rate:.1f} nodes/s")
+        print(f"  max z rotation   {summary['max_rotation_z']:.3f} rad")
+        if "hold_shares" in summary:
+            print(f"  still held after {summary['hold_shares']}")
+    return 0 if result.complete else 1
+
+
+def cmd_resets(args: argparse.Namespace) -> int:
+    from rxr_bench.build import build_simulator
+    from rxr_bench.reset_stats import source_statistics
+
+    registry = get_registry()
+    names = args.sources.split(",") if args.sources else registry.names("reset_source")
+    specs = [registry.get("reset_source", name) for name in names]
+    registry.get("task", args.task)
+    sim = build_simulator(registry, args.simulator, args.object)
+    small = {"rxr_tree": {"nodes": args.nodes, "reset_nodes": max(1, args.nodes // 5)}}
+    report = {}
+    try:
+        for spec in specs:
+            options = {**small.get(spec.name, {})}
+            options = {k: v for k, v in options.items() if k in spec.defaults()}
+            source = spec.load_factory()(sim, args.task, seed=args.seed, **options)
+            report[spec.name] = source_statistics(sim, source, sample=args.sample)
+    finally:
+        sim.close()
+    if args.json:
+        print(json.dumps({"object": args.object, "task": args.task, "sources": report}, indent=2))
+    else:
+        for name, row in report.items():
+            print(
+                f"{name:<9} states {row['reset_states']:>6}  stable {row['stable']:.2f}  "
+                f"yaw coverage {row['yaw_coverage']:.2f}  orientation coverage "
+                f"{row['orientation_coverage']:.2f}"
+            )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="rxr-bench",
@@ -204,6 +301,59 @@ def build_parser() -> argparse.ArgumentParser:
     )
     check.add_argument("--json", action="store_true", help="print the figures as JSON")
     check.set_defaults(handler=cmd_check_sim)
+
+    tree = sub.add_parser(
+        "tree",
+        help="grow (or load from the cache) a G-RRT tree and print its statistics",
+        description="Grow a G-RRT tree for an object and task (or load it from the "
+        "content-addressed cache, resuming growth if more nodes are asked for), then print "
+        "its growth statistics, its cache path and the share of its states that still hold "
+        "the object after 2, 4 and 6 s. Exits 1 if growth hit its attempt limit.",
+    )
+    tree.add_argument("--object", required=True, help="object name: sphere, cube, ..., U")
+    tree.add_argument("--task", default="gait", help="task the tree serves (default: gait)")
+    tree.add_argument("--nodes", type=int, default=1000, help="tree size (default: 1000)")
+    tree.add_argument("--kmax", type=int, default=16, help="actions per expansion (default: 16)")
+    tree.add_argument(
+        "--alpha", type=float, default=0.15, help="action noise std, rad (default: 0.15)"
+    )
+    tree.add_argument("--seed", type=int, default=0, help="growth seed (default: 0)")
+    tree.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
+    tree.add_argument(
+        "--speed-limit",
+        type=float,
+        default=None,
+        help="stricter stability check: object speed limit at the end of the hold, m/s",
+    )
+    tree.add_argument(
+        "--hold-sample",
+        type=int,
+        default=200,
+        help="tree states sampled for the 2/4/6 s hold shares (0 = skip; default: 200)",
+    )
+    tree.add_argument(
+        "--cache", help="cache folder (default: $RXR_BENCH_CACHE or ~/.cache/rxr-bench)"
+    )
+    tree.add_argument("--no-progress", action="store_true", help="no progress bar")
+    tree.add_argument("--json", action="store_true", help="print the statistics as JSON")
+    tree.set_defaults(handler=cmd_tree)
+
+    resets = sub.add_parser(
+        "resets",
+        help="reset-source statistics without training: stability and coverage",
+        description="For each reset source, build it for an object and task and report the "
+        "share of its reset states that are stable (fingertip-only contact with at least "
+        "three fingertips, holding 2 s) and how much of the orientation space they cover.",
+    )
+    resets.add_argument("--object", required=True, help="object name: sphere, cube, ..., U")
+    resets.add_argument("--task", default="gait", help="task (default: gait)")
+    resets.add_argument("--sources", help="comma-separated reset sources (default: all)")
+    resets.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
+    resets.add_argument("--nodes", type=int, default=1000, help="rxr_tree size (default: 1000)")
+    resets.add_argument("--sample", type=int, default=100, help="states checked per source")
+    resets.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
+    resets.add_argument("--json", action="store_true", help="print the statistics as JSON")
+    resets.set_defaults(handler=cmd_resets)
     return parser
 
 

@@ -66,7 +66,7 @@ class GraspDesign:
         return self.object_pos[2] - DROP_MARGIN
 
 
-def _entries(
+def ray_entries(
     geometry: ObjectGeometry, yaw: float, offset: np.ndarray, hand: HandSpec
 ) -> list[float]:
     """Distance from the palm axis to the surface along each finger's ray, with the object
@@ -92,7 +92,7 @@ def best_placement(geometry: ObjectGeometry, hand: HandSpec = HAND) -> tuple[flo
             for degrees in range(steps):
                 yaw = math.radians(degrees)
                 score = (
-                    round(min(_entries(geometry, yaw, offset, hand)), 9),
+                    round(min(ray_entries(geometry, yaw, offset, hand)), 9),
                     -round(math.hypot(ox, oy), 9),
                     -yaw,
                 )
@@ -107,7 +107,7 @@ def design_grasp(geometry: ObjectGeometry, hand: HandSpec = HAND) -> GraspDesign
     offset = np.array([ox, oy, 0.0])
     q_open = np.zeros(hand.n_joints)
     q_close = np.zeros(hand.n_joints)
-    for i, entry in enumerate(_entries(geometry, yaw, offset, hand)):
+    for i, entry in enumerate(ray_entries(geometry, yaw, offset, hand)):
         surface = entry + hand.tip_radius
         q_open[3 * i + 1 : 3 * i + 3] = finger_ik(surface + OPEN_CLEARANCE, GRASP_DEPTH, hand)
         q_close[3 * i + 1 : 3 * i + 3] = finger_ik(

@@ -161,6 +161,11 @@ class Simulator(ABC):
     def _apply_gravity(self) -> None: ...
 
     @abstractmethod
+    def object_pose(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Object position (..., 3) and quaternion (..., 4) straight from state vectors of any
+        leading shape, without computing contacts (cheap; NaN rows stay NaN)."""
+
+    @abstractmethod
     def fingertips(self, q: np.ndarray) -> np.ndarray:
         """Fingertip sphere centres (5, 3) in the world for joint positions ``q`` (15,), by
         the engine's own forward kinematics."""

@@ -1,11 +1,25 @@
-"""Built-in reset sources: the R×R tree and the paper's baselines."""
+"""Built-in reset sources: the R×R tree and the paper's baselines.
+
+Each factory is called as ``factory(sim, task, seed=..., **options)`` and returns a
+:class:`rxr_bench.resets.ResetSource`. Option defaults are the paper's scale; budgets
+override them.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Callable
 
 from rxr_bench import hookimpl
-from rxr_bench.specs import ResetSourceSpec
+from rxr_bench.specs import Option, ResetSourceSpec
+
+_TREE_OPTIONS = (
+    Option("nodes", int, 100_000, "tree size (paper: 10^5)"),
+    Option("reset_nodes", int, 20_000, "nodes taken from the best paths (paper: 2x10^4)"),
+    Option("kmax", int, 16, "random actions tried per expansion (K_max)"),
+    Option("alpha", float, 0.15, "action noise standard deviation (rad)"),
+    Option("tree_seed", int, 0, "seed of the tree's growth"),
+    Option("speed_limit", float, 0.0, "stricter check: object speed limit after the hold (m/s)"),
+)
 
 
 @hookimpl
@@ -14,34 +28,40 @@ def register_reset_sources(register: Callable[[ResetSourceSpec], None]) -> None:
         ResetSourceSpec(
             name="rxr_tree",
             description="States on the best paths of a G-RRT tree (paper Alg. 1 and 2)",
-            factory=None,
+            factory="rxr_bench_plugins.reset_sources.tree_source:TreeResets",
+            options=_TREE_OPTIONS,
         )
     )
     register(
         ResetSourceSpec(
             name="sgs",
             description="Stable grasp sampler: random joints and object orientations, settled",
-            factory=None,
+            factory="rxr_bench_plugins.reset_sources.sgs:StableGraspSampler",
+            options=(Option("pool", int, 256, "stable grasps to collect"),),
         )
     )
     register(
         ResetSourceSpec(
             name="er",
             description="Explored restarts: uniform over states the policy itself visited",
-            factory=None,
+            factory="rxr_bench_plugins.reset_sources.explored:ExploredRestarts",
+            options=(Option("capacity", int, 100_000, "visited states kept (reservoir)"),),
         )
     )
     register(
         ResetSourceSpec(
             name="fi",
             description="Fixed initialisation: one fixed initial grasp",
-            factory=None,
+            factory="rxr_bench_plugins.reset_sources.fixed:FixedInit",
         )
     )
     register(
         ResetSourceSpec(
             name="gc",
             description="Fixed initial grasp with gravity annealed from 0 to -9.81 m/s^2",
-            factory=None,
+            factory="rxr_bench_plugins.reset_sources.fixed:GravityCurriculum",
+            options=(
+                Option("anneal_steps", int, 50_000_000, "steps to full gravity (paper: 50M)"),
+            ),
         )
     )

@@ -94,6 +94,10 @@ class MujocoSimulator(Simulator):
                     counts[name] = counts.get(name, 0) + number
         return counts
 
+    def object_pose(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        start = self._qpos.start + self.hand.n_joints
+        return states[..., start : start + 3], states[..., start + 3 : start + 7]
+
     def fingertips(self, q: np.ndarray) -> np.ndarray:
         data = self.datas[0]
         data.qpos[: self.hand.n_joints] = q

@@ -412,6 +412,9 @@ class PybulletSimulator(Simulator):
             object_angvel=states[:, ANG : ANG + 3],
         )
 
+    def object_pose(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return states[..., POS : POS + 3], states[..., QUAT : QUAT + 4]
+
     def object_inertia(self) -> tuple[float, np.ndarray]:
         p = self.world.p
         rot = np.asarray(p.getMatrixFromQuaternion(self.world.local_inertial[1])).reshape(3, 3)

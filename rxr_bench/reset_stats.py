@@ -1,0 +1,67 @@
+"""Reset-source statistics without training: stability and orientation coverage."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from rxr_bench.resets import ResetSource, StabilityCheck
+from rxr_bench.simulator import Simulator
+from rxr_bench.task import MIN_TIPS_FOR_GRASP
+from rxr_bench.tree.space import swing_twist_z
+
+YAW_BINS = 36
+"""10° bins of the object's yaw (relative to the root grasp, wrapped)."""
+TILT_BINS = 6
+"""30° bins of the object's tilt away from the root's z axis."""
+ORIENTATION_YAW_BINS = 12
+
+
+def coverage(sim: Simulator, states: np.ndarray) -> dict[str, float]:
+    """How much of the orientation space a set of states covers.
+
+    ``yaw_coverage``: share of 10° yaw bins occupied; ``orientation_coverage``: share of the
+    72 cells (12 yaw bins x 6 tilt bins of 30°) occupied."""
+    root = sim.object_pose(sim.initial_state())[1]
+    quat = sim.object_pose(states)[1]
+    twist, swing = swing_twist_z(quat, root)
+    tilt = np.linalg.norm(swing, axis=-1)
+    yaw_bin = np.floor((twist + np.pi) / (2 * np.pi) * YAW_BINS).astype(int) % YAW_BINS
+    coarse = np.floor((twist + np.pi) / (2 * np.pi) * ORIENTATION_YAW_BINS).astype(int)
+    tilt_bin = np.minimum((tilt / np.pi * TILT_BINS).astype(int), TILT_BINS - 1)
+    cells = set(zip(coarse % ORIENTATION_YAW_BINS, tilt_bin, strict=True))
+    return {
+        "yaw_coverage": len(set(yaw_bin.tolist())) / YAW_BINS,
+        "orientation_coverage": len(cells) / (ORIENTATION_YAW_BINS * TILT_BINS),
+        "max_tilt": float(tilt.max()),
+    }
+
+
+def stability(sim: Simulator, states: np.ndarray) -> dict[str, float]:
+    """Share of states that touch only with fingertips (at least three) and hold for 2 s."""
+    readout = sim.readout(states)
+    grasped = (readout.non_tip_contact == 0) & (
+        readout.tip_contact.sum(axis=-1) >= MIN_TIPS_FOR_GRASP
+    )
+    held = StabilityCheck().run(sim, states)
+    return {
+        "fingertip_only": float(grasped.mean()),
+        "holds_2s": float(held.mean()),
+        "stable": float((grasped & held).mean()),
+    }
+
+
+def source_statistics(
+    sim: Simulator, source: ResetSource, sample: int = 100, seed: int = 0
+) -> dict[str, Any]:
+    states = source.states()
+    rng = np.random.default_rng(seed)
+    if len(states) > sample:
+        states = states[rng.choice(len(states), size=sample, replace=False)]
+    return {
+        "reset_states": len(source.states()),
+        "sampled": len(states),
+        **stability(sim, states),
+        **coverage(sim, source.states()),
+    }

@@ -1,0 +1,86 @@
+"""The reset-source interface, and the stability check every source and the tree share.
+
+A reset source is built for one simulator and task (``factory(sim, task, seed=..., **options)``)
+and hands out start states. Training calls :meth:`ResetSource.observe` with the states the
+policy visited (explored restarts use them) and :meth:`ResetSource.gravity` with its step
+count (the gravity curriculum uses it).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from rxr_bench.simulator import Simulator
+
+HOLD_SECONDS = 2.0
+"""Paper: hold the action for 2 s of simulation (1000 steps of 2 ms)."""
+CHECK_CHUNK_PERIODS = 5
+"""The hold runs in chunks of this many control periods; a candidate whose object has
+dropped by the end of a chunk is rejected without simulating the rest (the result is the
+same: MuJoCo and PyBullet states are exact at period boundaries, so chunking changes nothing)."""
+
+
+class ResetSource(ABC):
+    """Where episodes start."""
+
+    name: str = "reset source"
+
+    def __init__(self, sim: Simulator, task: str, seed: int = 0) -> None:
+        self.sim, self.task, self.seed = sim, task, seed
+
+    @abstractmethod
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        """``n`` start states (n, state_size)."""
+
+    def observe(self, states: np.ndarray) -> None:  # noqa: B027 - optional hook
+        """States the policy visited during training (non-terminal ones)."""
+
+    def gravity(self, env_steps: int) -> float | None:
+        """Gravity (z, m/s²) to train with after ``env_steps`` steps; None = leave it."""
+        return None
+
+    def states(self) -> np.ndarray:
+        """The source's whole reset set, where it has a finite one (for statistics)."""
+        return self.sample(np.random.default_rng(self.seed), 256)
+
+
+@dataclass(frozen=True)
+class StabilityCheck:
+    """The paper's check, plus an optional stricter end-of-hold speed limit.
+
+    A state held at its target for ``seconds`` is stable when the object's centre never falls
+    below the grasp's drop height at any control period boundary (and, with
+    ``speed_limit``, moves slower than that, in m/s, at the end of the hold).
+    """
+
+    seconds: float = HOLD_SECONDS
+    speed_limit: float | None = None
+
+    def periods(self, sim: Simulator) -> int:
+        return round(self.seconds / sim.hand.control_dt)
+
+    def run(self, sim: Simulator, states: np.ndarray, early_exit: bool = True) -> np.ndarray:
+        """(B,) bool: which states pass. ``early_exit`` stops simulating dropped ones."""
+        states = sim.check_states(states)
+        targets = sim.readout(states).target
+        alive = np.ones(len(states), dtype=bool)
+        current = states.copy()
+        remaining = self.periods(sim)
+        chunk = CHECK_CHUNK_PERIODS if early_exit else remaining
+        while remaining > 0 and alive.any():
+            count = min(chunk, remaining)
+            index = np.flatnonzero(alive)
+            result = sim.step(current[index], np.repeat(targets[index, None], count, axis=1))
+            heights = np.nan_to_num(sim.object_pose(result.states)[0][..., 2], nan=-np.inf)
+            ok = ~result.diverged & np.all(heights >= sim.grasp.drop_height, axis=1)
+            alive[index] = ok
+            current[index[ok]] = result.states[ok, -1]
+            remaining -= count
+        if self.speed_limit is not None and alive.any():
+            index = np.flatnonzero(alive)
+            speed = np.linalg.norm(sim.readout(current[index]).object_linvel, axis=-1)
+            alive[index] = speed < self.speed_limit
+        return alive

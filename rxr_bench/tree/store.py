@@ -1,0 +1,134 @@
+"""Content-addressed tree cache: ``.npz`` arrays plus JSON metadata, never pickle.
+
+The key is the SHA-256 of everything that fixes what a tree computes: suite, hand, grasp,
+space and G-RRT versions, the object's geometry and version, the simulator and its physics
+parameters, and the G-RRT parameters, seed included, but not the number of nodes: growth is
+deterministic and appends nodes, so the first n nodes of a larger tree are the n-node tree.
+A request for more nodes than are stored resumes growth from the stored tree and its saved
+random-generator state, and gives the same tree as growing from scratch.
+
+Files are written atomically (temporary file, then rename). The JSON holds the SHA-256 of the
+``.npz``; a truncated or altered file fails that check, is reported, and is regrown.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import sys
+import tempfile
+import zipfile
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rxr_bench import SUITE_VERSION
+from rxr_bench.grasp import GRASP_VERSION
+from rxr_bench.simulator import Simulator
+from rxr_bench.tree.grrt import GRRT_VERSION, Tree, TreeParams
+from rxr_bench.tree.space import SPACE_VERSION
+
+CACHE_ENV = "RXR_BENCH_CACHE"
+
+
+def cache_root() -> Path:
+    """``$RXR_BENCH_CACHE``, or ``~/.cache/rxr-bench``."""
+    configured = os.environ.get(CACHE_ENV)
+    return Path(configured) if configured else Path.home() / ".cache" / "rxr-bench"
+
+
+def tree_identity(sim: Simulator, params: TreeParams) -> dict[str, Any]:
+    geometry = sim.geometry
+    return {
+        "suite_version": SUITE_VERSION,
+        "hand_version": sim.hand.version,
+        "grasp_version": GRASP_VERSION,
+        "space_version": SPACE_VERSION,
+        "grrt_version": GRRT_VERSION,
+        "object": {"name": geometry.name, "version": geometry.version, "geometry": repr(geometry)},
+        "simulator": sim.name,
+        "physics": {k: v for k, v in asdict(sim.params).items()},
+        "params": params.as_dict(),
+    }
+
+
+def tree_key(identity: dict[str, Any]) -> str:
+    text = json.dumps(identity, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:24]
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    try:
+        with os.fdopen(handle, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        Path(temporary).unlink(missing_ok=True)
+        raise
+
+
+class TreeStore:
+    """Trees under ``<root>/trees/<key>.npz`` and ``<key>.json``."""
+
+    def __init__(self, root: Path | None = None) -> None:
+        self.root = (root or cache_root()) / "trees"
+
+    def paths(self, key: str) -> tuple[Path, Path]:
+        return self.root / f"{key}.npz", self.root / f"{key}.json"
+
+    def save(
+        self,
+        key: str,
+        identity: dict[str, Any],
+        tree: Tree,
+        rng: np.random.Generator,
+        extra: dict[str, Any] | None = None,
+    ) -> Path:
+        import io
+
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **{name: getattr(tree, name) for name in Tree.ARRAYS})
+        data = buffer.getvalue()
+        npz, meta = self.paths(key)
+        _atomic_write(npz, data)
+        record = {
+            "key": key,
+            "identity": identity,
+            "nodes": len(tree),
+            "sha256": hashlib.sha256(data).hexdigest(),
+            "rng_state": rng.bit_generator.state,
+            **(extra or {}),
+        }
+        _atomic_write(meta, json.dumps(record, indent=2, default=str).encode())
+        return npz
+
+    def load(self, key: str) -> tuple[Tree, np.random.Generator, dict[str, Any]] | None:
+        """The stored tree, or None when absent or corrupt (a corrupt one is reported)."""
+        npz, meta = self.paths(key)
+        if not npz.exists() or not meta.exists():
+            return None
+        try:
+            record = json.loads(meta.read_text())
+            data = npz.read_bytes()
+            if hashlib.sha256(data).hexdigest() != record["sha256"]:
+                raise ValueError("checksum mismatch")
+            with np.load(npz, allow_pickle=False) as arrays:
+                tree = Tree(**{name: arrays[name] for name in Tree.ARRAYS})
+            if len(tree) != record["nodes"]:
+                raise ValueError("node count mismatch")
+            rng = np.random.default_rng()
+            rng.bit_generator.state = record["rng_state"]
+        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+            print(
+                f"rxr-bench: warning: tree cache {npz} is corrupt ({exc}); regrowing it",
+                file=sys.stderr,
+            )
+            return None
+        return tree, rng, record
