@@ -1,0 +1,191 @@
+"""Reset sources and the G-RRT tree, on real MuJoCo physics."""
+
+from __future__ import annotations
+
+import itertools
+import json
+import subprocess
+
+import numpy as np
+import pytest
+
+from rxr_bench.build import build_simulator
+from rxr_bench.plugins import get_registry
+from rxr_bench.resets import StabilityCheck
+from rxr_bench.task import twist_about_z
+from rxr_bench.tree.cache import grow_or_load
+from rxr_bench.tree.grrt import Grower, TreeParams
+from rxr_bench.tree.paths import extract
+from rxr_bench.tree.space import MAX_TILT
+from rxr_bench.tree.store import TreeStore
+from tests.conftest import CliRunner
+
+PARAMS = TreeParams(space="gait", kmax=8, seed=3)
+
+
+@pytest.fixture(scope="module")
+def sim():
+    simulator = build_simulator(get_registry(), "mujoco", "cube")
+    yield simulator
+    simulator.close()
+
+
+@pytest.fixture(scope="module")
+def small_tree(sim):
+    tree, _, _ = Grower(sim, PARAMS, "fast").grow(25)
+    return tree
+
+
+def test_fast_and_literal_grrt_grow_identical_trees(sim, small_tree) -> None:
+    literal, _, _ = Grower(sim, PARAMS, "literal").grow(12)
+    early, _, _ = Grower(sim, PARAMS, "literal_early_exit").grow(12)
+    assert len(literal) == 12
+    assert small_tree.truncated(12).same_nodes(literal)
+    assert literal.same_nodes(early)
+
+
+def test_every_tree_node_passed_the_stability_check(sim, small_tree) -> None:
+    nodes = small_tree.states[1:]
+    assert StabilityCheck().run(sim, nodes, early_exit=False).all()
+    readout = sim.readout(nodes)
+    assert (readout.non_tip_contact == 0).all()
+    assert (readout.tip_contact.sum(axis=-1) >= 1).all()
+    assert (np.abs(small_tree.descriptors[:, 1:]) <= MAX_TILT).all()
+
+
+def test_rotation_accumulates_along_parent_links(small_tree) -> None:
+    for node in range(1, len(small_tree)):
+        parent = small_tree.parent[node]
+        assert 0 <= parent < node
+        turn = twist_about_z(small_tree.quat[parent], small_tree.quat[node])
+        assert small_tree.rotation_z[node] == pytest.approx(small_tree.rotation_z[parent] + turn)
+
+
+def test_tree_cache_loads_resumes_and_regrows_a_corrupt_file(
+    sim, small_tree, tmp_path, capsys
+) -> None:
+    store = TreeStore(tmp_path)
+    first = grow_or_load(sim, PARAMS, 10, store)
+    assert first.loaded_nodes == 0 and first.tree.same_nodes(small_tree.truncated(10))
+    again = grow_or_load(sim, PARAMS, 8, store)
+    assert again.loaded_nodes == 8 and again.tree.same_nodes(small_tree.truncated(8))
+    resumed = grow_or_load(sim, PARAMS, 25, store)
+    assert resumed.loaded_nodes == 10
+    assert resumed.tree.same_nodes(small_tree)  # resuming gives the tree grown in one go
+    data = resumed.path.read_bytes()
+    resumed.path.write_bytes(data[: len(data) // 2])  # truncate the file
+    regrown = grow_or_load(sim, PARAMS, 25, store)
+    assert "is corrupt" in capsys.readouterr().err
+    assert regrown.loaded_nodes == 0 and regrown.tree.same_nodes(small_tree)
+    meta = json.loads(store.paths(regrown.key)[1].read_text())
+    assert meta["identity"]["params"]["kmax"] == 8 and meta["nodes"] == 25
+
+
+def test_different_parameters_give_a_different_cache_key(sim, tmp_path) -> None:
+    store = TreeStore(tmp_path)
+    a = grow_or_load(sim, PARAMS, 3, store)
+    b = grow_or_load(sim, TreeParams(space="gait", kmax=8, seed=4), 3, store)
+    assert a.key != b.key
+
+
+def test_gait_paths_take_the_most_rotated_branches(small_tree) -> None:
+    paths = extract(small_tree, "gait", nodes=10)
+    best = int(np.argmax(small_tree.rotation_z))
+    assert paths.paths[0][-1] == best and paths.paths[0][0] == 0
+    assert len(paths.nodes) >= 10 and len(set(paths.nodes.tolist())) == len(paths.nodes)
+    for path in paths.paths:
+        assert all(small_tree.parent[b] == a for a, b in itertools.pairwise(path))
+
+
+def test_g2r_paths_run_back_to_the_root_and_reorient_uses_every_node(small_tree) -> None:
+    g2r = extract(small_tree, "g2r", nodes=8)
+    assert all(path[-1] == 0 for path in g2r.paths)
+    reorient = extract(small_tree, "reorient", nodes=len(small_tree))
+    assert reorient.nodes.tolist() == list(range(len(small_tree)))
+
+
+def _source(sim, name: str, **options):
+    return get_registry().get("reset_source", name).load_factory()(sim, "gait", seed=0, **options)
+
+
+def test_sgs_keeps_only_stable_fingertip_grasps(sim) -> None:
+    source = _source(sim, "sgs", pool=8)
+    assert len(source.pool) == 8 and 0 < source.acceptance <= 1
+    readout = sim.readout(source.pool)
+    assert (readout.non_tip_contact == 0).all()
+    assert StabilityCheck().run(sim, source.pool).all()
+    quats = sim.object_pose(source.pool)[1]
+    assert len({tuple(q.round(3)) for q in quats}) == 8  # different orientations
+
+
+def test_explored_restarts_sample_what_the_policy_visited(sim) -> None:
+    source = _source(sim, "er", capacity=4)
+    rng = np.random.default_rng(0)
+    assert np.array_equal(source.sample(rng, 2)[0], sim.initial_state())
+    visited = np.arange(6 * sim.state_size, dtype=float).reshape(6, sim.state_size)
+    source.observe(visited)
+    source.observe(np.full((1, sim.state_size), np.nan))  # invalid states are ignored
+    assert source.size == 4 and source.seen == 6
+    drawn = source.sample(rng, 20)
+    assert all(any(np.array_equal(row, v) for v in visited) for row in drawn)
+
+
+def test_fixed_init_and_the_gravity_curriculum(sim) -> None:
+    fi = _source(sim, "fi")
+    assert np.array_equal(
+        fi.sample(np.random.default_rng(0), 3), np.repeat(sim.initial_state()[None], 3, 0)
+    )
+    gc = _source(sim, "gc", anneal_steps=1000)
+    assert [gc.gravity(s) for s in (0, 500, 1000, 5000)] == pytest.approx(
+        [0.0, -4.905, -9.81, -9.81]
+    )
+    assert fi.gravity(10) is None
+
+
+def test_tree_command_prints_statistics_and_cache_path(cli: CliRunner, tmp_path) -> None:
+    result = cli(
+        "tree", "--object", "cube", "--nodes", "6", "--kmax", "4", "--hold-sample", "5",
+        "--cache", str(tmp_path), "--json", "--no-progress",
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    summary = json.loads(result.stdout)
+    assert summary["nodes"] == 6 and summary["complete"]
+    assert summary["cache_path"].startswith(str(tmp_path))
+    assert set(summary["hold_shares"]) == {"2s", "4s", "6s"}
+    assert summary["expansions_attempted"] >= 5
+    assert len(summary["history"]["max_rotation_z"]) == 6
+
+
+def test_resets_command_reports_stability_and_coverage(cli: CliRunner, tmp_path) -> None:
+    result = cli(
+        "resets", "--object", "cube", "--sources", "fi,rxr_tree", "--nodes", "6",
+        "--sample", "4", "--json", env={"RXR_BENCH_CACHE": str(tmp_path)},
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    sources = json.loads(result.stdout)["sources"]
+    assert sources["fi"]["reset_states"] == 1 and sources["fi"]["stable"] == 1.0
+    assert sources["rxr_tree"]["yaw_coverage"] >= sources["fi"]["yaw_coverage"]
+
+
+def test_unknown_reset_source_exits_2_with_did_you_mean(cli: CliRunner) -> None:
+    result = cli("resets", "--object", "cube", "--sources", "sgz")
+    assert result.returncode == 2
+    assert (
+        "unknown reset source 'sgz'; did you mean 'sgs'? valid: er, fi, gc, rxr_tree, sgs"
+        in result.stderr
+    )
+
+
+def test_progress_bar_goes_to_stderr(tmp_path) -> None:
+    import sys
+
+    code = (
+        "from rxr_bench.build import build_simulator; from rxr_bench.plugins import get_registry;"
+        "from rxr_bench.tree.cache import grow_or_load; from rxr_bench.tree.grrt import TreeParams;"
+        "from rxr_bench.tree.store import TreeStore; from pathlib import Path;"
+        "s = build_simulator(get_registry(), 'mujoco', 'cube');"
+        f"grow_or_load(s, TreeParams(kmax=4), 4, TreeStore(Path({str(tmp_path)!r})), progress=True)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    assert "G-RRT nodes" in result.stderr and result.stdout == ""
