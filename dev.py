@@ -26,9 +26,10 @@ BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
 PYTHON = BIN / "python"
 
 # Pinned here rather than in pyproject.toml: an unpinned torch pulls a multi-GB CUDA build.
-EXTRA_REQUIREMENTS: list[str] = []
+EXTRA_REQUIREMENTS: list[str] = ["torch==2.13.0"]
 
 MAIN_JOB = ["rxr-bench", "run", "--method", "rxr_ipt", "--task", "gait", "--object", "cube"]
+"""The main job on the small default budget (about 20 minutes on 2 cores)."""
 
 
 def find_python311() -> str:

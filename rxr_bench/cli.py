@@ -86,28 +86,78 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    request = RunRequest(
-        method=args.method,
-        task=args.task,
-        object=args.object,
-        simulator=args.simulator,
-        seed=args.seed,
-    )
-    resolved = resolve_run(get_registry(), request)
-    if args.dry_run:
-        plan = {"suite_version": SUITE_VERSION, **resolved.as_dict()}
-        if args.json:
-            print(json.dumps(plan, indent=2))
-        else:
-            for key, entry in resolved.components().items():
-                state = "built" if entry.spec.built else "not built yet"
-                print(
-                    f"{key:<13} {entry.spec.name} v{entry.spec.version} "
-                    f"from {entry.origin.label()} ({state})"
-                )
-        return 0
-    resolved.require_built()
-    raise RxrBenchError("the training pipeline is not part of this version of rxr-bench yet")
+    from pathlib import Path
+
+    from rxr_bench.budgets import get_budget, override
+    from rxr_bench.runner import Run, default_run_dir
+
+    if args.resume:
+        if args.method or args.task or args.object or args.out or args.set:
+            raise UsageError("--resume takes the run's own configuration; give nothing else")
+        run = Run(
+            Path(args.resume),
+            progress=not args.no_progress and sys.stderr.isatty(),
+            log=not args.no_progress,
+        )
+        run.config()  # a clear error if it is not a run directory
+    else:
+        missing = [f"--{n}" for n in ("method", "task", "object") if not getattr(args, n)]
+        if missing:
+            raise UsageError(f"the following arguments are required: {', '.join(missing)}")
+        if args.seed < 0:
+            raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
+        request = RunRequest(
+            method=args.method,
+            task=args.task,
+            object=args.object,
+            simulator=args.simulator,
+            seed=args.seed,
+        )
+        resolved = resolve_run(get_registry(), request)
+        budget = override(get_budget(args.budget), args.set)
+        if args.dry_run:
+            plan = {
+                "suite_version": SUITE_VERSION,
+                "budget": budget.as_dict(),
+                **resolved.as_dict(),
+            }
+            if args.json:
+                print(json.dumps(plan, indent=2))
+            else:
+                for key, entry in resolved.components().items():
+                    state = "built" if entry.spec.built else "not built yet"
+                    print(
+                        f"{key:<13} {entry.spec.name} v{entry.spec.version} "
+                        f"from {entry.origin.label()} ({state})"
+                    )
+                print(f"{'budget':<13} {budget.name} v{budget.version}")
+            return 0
+        resolved.require_built()
+        directory = Path(args.out) if args.out else default_run_dir(request, budget)
+        progress = not args.no_progress and sys.stderr.isatty()
+        run = Run.create(resolved, budget, directory, progress=progress, log=not args.no_progress)
+    try:
+        summary = run.execute()
+    except KeyboardInterrupt:
+        print(
+            f"rxr-bench run: interrupted; the last checkpoint is intact. "
+            f"Continue with: rxr-bench run --resume {run.directory}",
+            file=sys.stderr,
+        )
+        return 130
+    if args.json:
+        print(json.dumps(summary, indent=2, default=str))
+    else:
+        evaluation = summary["evaluation"]
+        print(
+            f"{summary['method']} / {summary['task']} / {summary['object']} "
+            f"({summary['simulator']}, budget {summary['budget']}, seed {summary['seed']}): "
+            f"{summary['train_steps_done']} steps in {summary['train_seconds']:.0f} s; "
+            f"evaluation mean return {evaluation['mean_return']:.2f}, success rate "
+            f"{evaluation['success_rate']:.2f}, rotation {evaluation['mean_rotation_z']:.2f} rad"
+        )
+        print(f"run directory: {summary['run_dir']}")
+    return 0
 
 
 def cmd_check_sim(args: argparse.Namespace) -> int:
@@ -175,7 +225,8 @@ def cmd_tree(args: argparse.Namespace) -> int:
     )
     store = TreeStore(Path(args.cache)) if args.cache else TreeStore()
     try:
-        result = grow_or_load(sim, params, args.nodes, store, progress=not args.no_progress)
+        progress = not args.no_progress and sys.stderr.isatty()
+        result = grow_or_load(sim, params, args.nodes, store, progress=progress)
         summary = {
             "object": args.object,
             "task": args.task,
@@ -269,17 +320,28 @@ def build_parser() -> argparse.ArgumentParser:
         description="Resolve a method, task, object and simulator by name, then grow or load "
         "the tree, pre-train, train and evaluate.",
     )
-    run.add_argument("--method", required=True, help="method name (see 'rxr-bench plugins')")
-    run.add_argument("--task", required=True, help="task name: gait, g2r, reorient, ...")
-    run.add_argument("--object", required=True, help="object name: sphere, cube, ..., U")
+    run.add_argument("--method", help="method name (see 'rxr-bench plugins')")
+    run.add_argument("--task", help="task name: gait, g2r, reorient, ...")
+    run.add_argument("--object", help="object name: sphere, cube, ..., U")
     run.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
+    run.add_argument("--budget", default="small", help="budget: smoke, small (default), paper")
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one budget field, repeatable (e.g. train_steps=20000)",
+    )
     run.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    run.add_argument("--out", help="run directory (default: runs/<method>-<task>-...-s<seed>)")
+    run.add_argument("--resume", metavar="DIR", help="continue an interrupted run directory")
     run.add_argument(
         "--dry-run",
         action="store_true",
         help="resolve and validate the components, print the plan, and stop",
     )
-    run.add_argument("--json", action="store_true", help="print the result as JSON")
+    run.add_argument("--no-progress", action="store_true", help="no progress display")
+    run.add_argument("--json", action="store_true", help="print the final summary as JSON")
     run.set_defaults(handler=cmd_run)
 
     check = sub.add_parser(

@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from rxr_bench import hookimpl
-from rxr_bench.specs import PretrainingSpec
+from rxr_bench.specs import Option, PretrainingSpec
 
 
 @hookimpl
@@ -14,7 +14,8 @@ def register_pretraining(register: Callable[[PretrainingSpec], None]) -> None:
         PretrainingSpec(
             name="ipt",
             description="Imitation pre-training: BC on tree paths, then critic pre-training",
-            factory=None,
+            factory="rxr_bench_plugins.pretraining.ipt:ImitationPretraining",
+            options=(Option("beta", float, 2.0, "action label scale (paper: 2)"),),
             needs_tree=True,
         )
     )

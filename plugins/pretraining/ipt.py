@@ -1,0 +1,158 @@
+"""``ipt``: imitation pre-training (paper Alg. 3).
+
+1. Demonstrations: the tree paths the task extracts (the same tree the ``rxr_tree`` reset
+   source uses, from the shared cache). For every consecutive pair of states on a path, the
+   observation at ``x_k`` is labelled with the paper's ``a_k = beta (q_{k+1} - q_k)``,
+   beta = 2, expressed in policy action units (divided by the action scale) and clipped to
+   the action space.
+2. Behaviour cloning: the actor's mean action regresses the labels (MSE), ``bc_epochs``
+   epochs of Adam.
+3. Critic pre-training: rollouts of the imitation policy (``critic_steps`` environment steps,
+   paper: 2M) train the critic on GAE value targets, so PPO does not start from a random
+   critic that would wash the imitation policy out.
+
+It reports the actor's MSE on its own training pairs before and after cloning, and the
+critic's value loss on a held-out batch of imitation rollouts before and after.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+import torch
+from torchrl.collectors import Collector
+
+from rxr_bench.ppo import PPOConfig, value_targets
+from rxr_bench.pretraining import PretrainContext, Pretrainer
+from rxr_bench.task import ACTION_SCALE
+from rxr_bench.tree.cache import grow_or_load
+from rxr_bench.tree.grrt import TreeParams
+from rxr_bench.tree.paths import extract
+from rxr_bench.tree.space import space_for_task
+
+BETA = 2.0
+"""Paper: beta = 2."""
+BC_LEARNING_RATE = 1e-3
+BC_BATCH = 256
+CRITIC_EPOCHS = 4
+CRITIC_BATCH = 256
+
+
+def demonstrations(context: PretrainContext) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+    """(observations, labels) from the task's tree paths, and where the tree came from."""
+    budget, sim = context.budget, context.sim
+    params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax)
+    result = grow_or_load(sim, params, budget.tree_nodes, progress=context.progress)
+    paths = extract(result.tree, context.task_name, budget.reset_nodes)
+    first, second = [], []
+    for path in paths.paths:
+        first.extend(path[:-1])
+        second.extend(path[1:])
+    if not first:
+        raise RuntimeError("the tree has no path with two nodes to imitate")
+    first_idx, second_idx = np.array(first), np.array(second)
+    readout = sim.readout(result.tree.states[first_idx])
+    if context.task_name == "reorient":
+        goal = result.tree.quat[[p[-1] for p in paths.paths for _ in p[:-1]]]
+    else:
+        goal = np.repeat(result.tree.quat[:1], len(first_idx), axis=0)
+    observations = context.task.policy_observation(readout, goal).astype(np.float32)
+    delta = result.tree.q[second_idx] - result.tree.q[first_idx]
+    labels = np.clip(BETA * delta / ACTION_SCALE, -1.0, 1.0).astype(np.float32)
+    source = {"tree_key": result.key, "tree_path": str(result.path), "tree_nodes": len(result.tree)}
+    return observations, labels, source
+
+
+class ImitationPretraining(Pretrainer):
+    def __init__(self, context: PretrainContext, beta: float = BETA) -> None:
+        self.beta = beta
+
+    def run(self, context: PretrainContext) -> dict[str, Any]:
+        observations, labels, source = demonstrations(context)
+        actor = context.net.actor
+        obs = torch.from_numpy(observations)
+        target = torch.from_numpy(labels)
+        actor.norm.update(obs)
+        generator = torch.Generator().manual_seed(context.seed)
+
+        def mse() -> float:
+            with torch.no_grad():
+                return float(((actor.mean_action(obs) - target) ** 2).mean())
+
+        before = mse()
+        optimizer = torch.optim.Adam(actor.net.parameters(), lr=BC_LEARNING_RATE)
+        for _ in range(context.budget.bc_epochs):
+            order = torch.randperm(len(obs), generator=generator)
+            for start in range(0, len(obs), BC_BATCH):
+                index = order[start : start + BC_BATCH]
+                loss = ((actor.mean_action(obs[index]) - target[index]) ** 2).mean()
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+        after = mse()
+        critic = self._pretrain_critic(context)
+        return {
+            "pairs": len(obs),
+            "bc_mse_before": before,
+            "bc_mse_after": after,
+            **critic,
+            **source,
+        }
+
+    def _pretrain_critic(self, context: PretrainContext) -> dict[str, float]:
+        env, net = context.env, context.net
+        frames = env.batch.n * 64
+        iterations = max(2, math.ceil(context.budget.critic_steps / frames))
+        collector = Collector(
+            env,
+            net.policy_module(env),
+            frames_per_batch=frames,
+            total_frames=iterations * frames,
+            auto_register_policy_transforms=False,
+        )
+        critic = net.critic
+        optimizer = torch.optim.Adam(critic.net.parameters(), lr=3e-4)
+        held_out = None
+        before = float("nan")
+
+        def value_loss(batch) -> float:
+            with torch.no_grad():
+                prediction = critic(batch.get("critic_observation"))
+            return float(((prediction - batch.get("mc_target")) ** 2).mean())
+
+        try:
+            for i, batch in enumerate(collector):
+                if i == 0:
+                    # Held-out imitation rollouts, with fixed targets: lambda = 1 returns,
+                    # which depend on the critic only where a batch cuts an episode.
+                    critic.norm.update(batch.get("critic_observation"))
+                    held_out = batch.clone()
+                    fixed = PPOConfig(**{**asdict(context.config), "lmbda": 1.0})
+                    value_targets(held_out, net, fixed)
+                    held_out.set("mc_target", held_out.get("value_target").clone())
+                    before = value_loss(held_out)
+                    continue
+                for _ in range(CRITIC_EPOCHS):
+                    value_targets(batch, net, context.config)
+                    flat = batch.reshape(-1)
+                    order = torch.randperm(flat.numel())
+                    for start in range(0, flat.numel(), CRITIC_BATCH):
+                        part = flat[order[start : start + CRITIC_BATCH]]
+                        loss = (
+                            (critic(part.get("critic_observation")) - part.get("value_target")) ** 2
+                        ).mean()
+                        optimizer.zero_grad()
+                        loss.backward()
+                        optimizer.step()
+        finally:
+            collector.shutdown()
+        assert held_out is not None
+        after = value_loss(held_out)
+        return {
+            "critic_steps": iterations * frames,
+            "critic_loss_before": before,
+            "critic_loss_after": after,
+        }

@@ -1,0 +1,105 @@
+"""Budgets: named, versioned amounts of compute. A run records the budget it used.
+
+Every field can be overridden on the command line (``--set train_steps=20000``); an
+overridden budget is recorded as ``<name>+custom`` with the values actually used, so it never
+shares a leaderboard cell with the named one.
+
+Sizes on a 2-core machine (measured, see the closing notes of the learning issue): the gait
+environment steps at ~1,400 env steps/s batched (16 copies, MuJoCo, 2 threads) and PPO
+trains at several hundred env steps/s including updates.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from typing import Any
+
+from rxr_bench.errors import UsageError
+from rxr_bench.registry import unknown_name_message
+
+
+@dataclass(frozen=True)
+class Budget:
+    name: str
+    version: str
+    tree_nodes: int
+    """G-RRT tree size (paper: 10^5)."""
+    reset_nodes: int
+    """Nodes taken from the best tree paths for resets and imitation (paper: 2x10^4)."""
+    kmax: int
+    train_steps: int
+    """PPO environment steps (paper: 50M-200M)."""
+    num_envs: int
+    rollout_steps: int
+    """Steps per copy per PPO iteration: a batch is num_envs * rollout_steps frames."""
+    ppo_epochs: int
+    minibatch: int
+    bc_epochs: int
+    """IPT behaviour-cloning epochs over the tree pairs."""
+    critic_steps: int
+    """IPT critic pre-training environment steps (paper: 2M)."""
+    eval_episodes: int
+    seeds: int
+    """Seeds a leaderboard cell needs."""
+    gc_anneal_steps: int
+    """Gravity curriculum length (paper: 50M)."""
+    sgs_pool: int
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+BUDGETS: dict[str, Budget] = {
+    "smoke": Budget(
+        name="smoke", version="1", tree_nodes=40, reset_nodes=20, kmax=8,
+        train_steps=3072, num_envs=8, rollout_steps=64, ppo_epochs=2, minibatch=256,
+        bc_epochs=30, critic_steps=1024, eval_episodes=2, seeds=1, gc_anneal_steps=2048,
+        sgs_pool=16,
+    ),
+    "small": Budget(
+        name="small", version="1", tree_nodes=1500, reset_nodes=300, kmax=16,
+        train_steps=400_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
+        bc_epochs=200, critic_steps=32_768, eval_episodes=10, seeds=3,
+        gc_anneal_steps=200_000, sgs_pool=256,
+    ),
+    "paper": Budget(
+        name="paper", version="1", tree_nodes=100_000, reset_nodes=20_000, kmax=16,
+        train_steps=100_000_000, num_envs=1024, rollout_steps=32, ppo_epochs=5,
+        minibatch=32_768, bc_epochs=500, critic_steps=2_000_000, eval_episodes=100, seeds=5,
+        gc_anneal_steps=50_000_000, sgs_pool=20_000,
+    ),
+}  # fmt: skip
+DEFAULT_BUDGET = "small"
+
+
+def get_budget(name: str) -> Budget:
+    try:
+        return BUDGETS[name]
+    except KeyError:
+        raise UsageError(unknown_name_message("budget", name, sorted(BUDGETS))) from None
+
+
+def override(budget: Budget, pairs: list[str]) -> Budget:
+    """Apply ``KEY=VALUE`` overrides; the result is named ``<name>+custom``."""
+    if not pairs:
+        return budget
+    types = {f.name: f.type for f in fields(Budget)}
+    changes: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep:
+            raise UsageError(f"budget override {pair!r} must be KEY=VALUE")
+        if key not in types or key in ("name", "version"):
+            valid = ", ".join(k for k in types if k not in ("name", "version"))
+            raise UsageError(f"unknown budget field {key!r}; valid: {valid}")
+        try:
+            value = int(text)
+        except ValueError:
+            raise UsageError(f"budget field {key!r} expects an integer, got {text!r}") from None
+        if value < 1:
+            raise UsageError(f"budget field {key!r} must be at least 1, got {value}")
+        changes[key] = value
+    changed = {k: v for k, v in changes.items() if getattr(budget, k) != v}
+    if not changed:
+        return budget
+    return replace(budget, name=f"{budget.name}+custom", **changed)

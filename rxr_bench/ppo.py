@@ -1,0 +1,334 @@
+"""PPO with an asymmetric actor-critic, on torchrl's pieces. Read it top to bottom.
+
+The actor sees the policy observation, the critic the privileged one (the task's
+``critic_observation``). torchrl provides the collector, GAE, the clipped PPO loss and the
+replay buffer; this module provides the networks, observation normalisation, the training
+loop, checkpoints and the learning curve.
+
+Hyper-parameters and their reasons are in :class:`PPOConfig` (one place; every task uses
+them, as the paper trains all its tasks with one asymmetric-critic PPO).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from rxr_bench.torch_env import RxrTorchEnv
+
+logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines would drown progress
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    hidden: tuple[int, ...] = (256, 256)
+    """Two hidden layers of 256: the usual size for 15-joint hands (OpenAI, HORA use more)."""
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    """10 s episodes at 10 Hz: a horizon of ~100 steps."""
+    lmbda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.0
+    """No entropy bonus: the state-independent log std is learned and starts at INIT_STD."""
+    critic_coeff: float = 0.5
+    max_grad_norm: float = 1.0
+    init_std: float = 0.5
+    """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step."""
+    obs_clip: float = 5.0
+
+
+class RunningNorm(nn.Module):
+    """Observation normalisation with running mean and variance (updated explicitly)."""
+
+    def __init__(self, size: int, clip: float) -> None:
+        super().__init__()
+        self.clip = clip
+        self.register_buffer("mean", torch.zeros(size))
+        self.register_buffer("var", torch.ones(size))
+        self.register_buffer("count", torch.tensor(1e-4))
+
+    @torch.no_grad()
+    def update(self, x: torch.Tensor) -> None:
+        x = x.reshape(-1, x.shape[-1]).double()
+        batch_mean, batch_var, n = x.mean(0), x.var(0, unbiased=False), x.shape[0]
+        total = self.count + n
+        delta = batch_mean - self.mean
+        self.mean += (delta * n / total).float()
+        m2 = self.var * self.count + batch_var * n + delta**2 * self.count * n / total
+        self.var.copy_((m2 / total).float())
+        self.count.copy_(total)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        z = (x - self.mean) / torch.sqrt(self.var + 1e-8)
+        return z.clamp(-self.clip, self.clip)
+
+
+def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    size = inputs
+    for width in hidden:
+        layers += [nn.Linear(size, width), nn.ELU()]
+        size = width
+    layers.append(nn.Linear(size, outputs))
+    return nn.Sequential(*layers)
+
+
+class GaussianActor(nn.Module):
+    """obs -> (loc, scale): a normalised MLP mean and a learned state-independent std."""
+
+    def __init__(self, obs: int, actions: int, config: PPOConfig) -> None:
+        super().__init__()
+        self.norm = RunningNorm(obs, config.obs_clip)
+        self.net = mlp(obs, config.hidden, actions)
+        self.log_std = nn.Parameter(torch.full((actions,), math.log(config.init_std)))
+
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc = self.net(self.norm(obs))
+        return loc, self.log_std.exp().expand_as(loc)
+
+    def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic action: the squashed mean."""
+        return torch.tanh(self.net(self.norm(obs)))
+
+
+class Critic(nn.Module):
+    def __init__(self, obs: int, config: PPOConfig) -> None:
+        super().__init__()
+        self.norm = RunningNorm(obs, config.obs_clip)
+        self.net = mlp(obs, config.hidden, 1)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(self.norm(obs))
+
+
+@dataclass
+class ActorCritic:
+    actor: GaussianActor
+    critic: Critic
+
+    @classmethod
+    def create(cls, obs: int, critic_obs: int, actions: int, config: PPOConfig) -> ActorCritic:
+        return cls(GaussianActor(obs, actions, config), Critic(critic_obs, config))
+
+    def policy_module(self, env: RxrTorchEnv) -> ProbabilisticActor:
+        module = TensorDictModule(self.actor, in_keys=["observation"], out_keys=["loc", "scale"])
+        return ProbabilisticActor(
+            module,
+            in_keys=["loc", "scale"],
+            spec=env.action_spec,
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": -1.0, "high": 1.0},
+            return_log_prob=True,
+        )
+
+    def value_module(self) -> ValueOperator:
+        return ValueOperator(self.critic, in_keys=["critic_observation"])
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"actor": self.actor.state_dict(), "critic": self.critic.state_dict()}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.actor.load_state_dict(state["actor"])
+        self.critic.load_state_dict(state["critic"])
+
+
+class EpisodeTracker:
+    """Returns, lengths, success and rotation of the episodes finished in collected batches."""
+
+    def __init__(self, n: int) -> None:
+        self.returns = np.zeros(n)
+        self.lengths = np.zeros(n, dtype=int)
+
+    def update(self, batch: TensorDictBase) -> list[dict[str, float]]:
+        reward = batch.get(("next", "reward")).squeeze(-1).numpy()
+        done = batch.get(("next", "done")).squeeze(-1).numpy()
+        success = batch.get(("next", "success")).squeeze(-1).numpy()
+        rotation = batch.get(("next", "rotation_z")).squeeze(-1).numpy()
+        finished = []
+        for t in range(reward.shape[1]):
+            self.returns += reward[:, t]
+            self.lengths += 1
+            for i in np.flatnonzero(done[:, t]):
+                finished.append(
+                    {
+                        "return": float(self.returns[i]),
+                        "length": int(self.lengths[i]),
+                        "success": float(success[i, t] > 0.5),
+                        "rotation_z": float(rotation[i, t]),
+                    }
+                )
+                self.returns[i], self.lengths[i] = 0.0, 0
+        return finished
+
+
+def value_targets(batch: TensorDictBase, net: ActorCritic, config: PPOConfig) -> TensorDictBase:
+    gae = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=net.value_module())
+    with torch.no_grad():
+        gae(batch)
+    return batch
+
+
+def atomic_torch_save(obj: Any, path: Path) -> None:
+    temporary = path.with_name(f".{path.name}.tmp")
+    torch.save(obj, temporary)
+    with open(temporary, "rb") as f:
+        os.fsync(f.fileno())
+    os.replace(temporary, path)
+
+
+CurveRow = dict[str, float]
+
+
+class PPOTrainer:
+    """Trains ``net`` on ``env`` for ``total_steps`` environment steps, checkpointing to
+    ``checkpoint`` after every iteration; ``resume`` continues from it."""
+
+    def __init__(
+        self,
+        env: RxrTorchEnv,
+        net: ActorCritic,
+        config: PPOConfig,
+        total_steps: int,
+        rollout_steps: int,
+        epochs: int,
+        minibatch: int,
+        seed: int,
+        checkpoint: Path,
+    ) -> None:
+        self.env, self.net, self.config = env, net, config
+        self.total_steps = total_steps
+        self.frames_per_batch = env.batch.n * rollout_steps
+        self.epochs, self.minibatch = epochs, minibatch
+        self.seed, self.checkpoint = seed, checkpoint
+        self.policy = net.policy_module(env)
+        self.loss = ClipPPOLoss(
+            self.policy,
+            net.value_module(),
+            clip_epsilon=config.clip_epsilon,
+            entropy_bonus=config.entropy_coeff > 0,
+            entropy_coeff=config.entropy_coeff,
+            critic_coeff=config.critic_coeff,
+            loss_critic_type="l2",
+            normalize_advantage=True,
+        )
+        self.loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
+        self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.learning_rate)
+        self.steps = 0
+        self.started = time.time()
+        self.wall_offset = 0.0
+        self.curve: list[CurveRow] = []
+
+    # -- checkpoints ---------------------------------------------------------------------
+    def save(self) -> None:
+        atomic_torch_save(
+            {
+                "net": self.net.state_dict(),
+                "optimizer": self.optimizer.state_dict(),
+                "steps": self.steps,
+                "wall_time": self.wall_time(),
+                "curve": self.curve,
+                "config": asdict(self.config),
+            },
+            self.checkpoint,
+        )
+
+    def load(self) -> None:
+        state = torch.load(self.checkpoint, weights_only=True)
+        self.net.load_state_dict(state["net"])
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.steps = int(state["steps"])
+        self.wall_offset = float(state["wall_time"])
+        self.started = time.time()
+        self.curve = list(state["curve"])
+        self.env.set_total_steps(self.steps)
+
+    def wall_time(self) -> float:
+        return self.wall_offset + time.time() - self.started
+
+    # -- training ------------------------------------------------------------------------
+    def train(self, on_iteration: Callable[[PPOTrainer, CurveRow], None] | None = None) -> None:
+        remaining = self.total_steps - self.steps
+        if remaining <= 0:
+            return
+        torch.manual_seed(self.seed + self.steps)
+        iterations = math.ceil(remaining / self.frames_per_batch)
+        collector = Collector(
+            self.env,
+            self.policy,
+            frames_per_batch=self.frames_per_batch,
+            total_frames=iterations * self.frames_per_batch,
+            auto_register_policy_transforms=False,
+        )
+        buffer = ReplayBuffer(
+            storage=LazyTensorStorage(self.frames_per_batch),
+            sampler=SamplerWithoutReplacement(),
+            batch_size=self.minibatch,
+        )
+        tracker = EpisodeTracker(self.env.batch.n)
+        try:
+            for batch in collector:
+                self.update(batch, buffer)
+                finished = tracker.update(batch)
+                self.steps += batch.numel()
+                row = self.curve_row(finished)
+                self.curve.append(row)
+                self.save()
+                if on_iteration is not None:
+                    on_iteration(self, row)
+                if self.steps >= self.total_steps:
+                    break
+        finally:
+            collector.shutdown()
+
+    def update(self, batch: TensorDictBase, buffer: ReplayBuffer) -> None:
+        for _ in range(self.epochs):
+            with torch.no_grad():
+                self.loss.value_estimator(batch)
+            buffer.empty()
+            buffer.extend(batch.reshape(-1))
+            for _ in range(max(1, self.frames_per_batch // self.minibatch)):
+                sample = buffer.sample()
+                losses = self.loss(sample)
+                total = losses["loss_objective"] + losses["loss_critic"]
+                if "loss_entropy" in losses.keys():
+                    total = total + losses["loss_entropy"]
+                self.optimizer.zero_grad()
+                total.backward()
+                nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.max_grad_norm)
+                self.optimizer.step()
+        # Normalisation statistics change only between iterations, never under the log-probs
+        # the batch was collected with.
+        self.net.actor.norm.update(batch.get("observation"))
+        self.net.critic.norm.update(batch.get("critic_observation"))
+
+    def curve_row(self, finished: list[dict[str, float]]) -> CurveRow:
+        def mean(key: str) -> float:
+            return float(np.mean([e[key] for e in finished])) if finished else float("nan")
+
+        return {
+            "steps": float(self.steps),
+            "wall_time": self.wall_time(),
+            "mean_return": mean("return"),
+            "success_rate": mean("success"),
+            "episode_length": mean("length"),
+            "mean_rotation_z": mean("rotation_z"),
+            "episodes": float(len(finished)),
+        }

@@ -1,0 +1,333 @@
+"""The main job: one method on one task and object, from resets to a run directory.
+
+Stages: build the simulator and the reset source (growing or loading the tree when the
+method needs one), pre-train when the method says so, train with PPO, evaluate, and write:
+
+    <run dir>/config.json        what was asked for, what was used (budget, components and
+                                 their versions, suite version, git commit)
+    <run dir>/status.json        running / interrupted / failed / complete
+    <run dir>/curve.csv          steps, wall time, mean return, success rate, episode length
+    <run dir>/checkpoint.pt      the latest checkpoint (weights_only-loadable)
+    <run dir>/pretraining.json   what pre-training measured (methods with pretraining)
+    <run dir>/tree.json          pointer to the cached tree (methods that use one)
+    <run dir>/evaluation.json    the final evaluation
+
+Every file is written atomically. The checkpoint is written after every PPO iteration and
+holds the learning curve up to it, so a run killed at any moment resumes (``--resume``) from
+its last iteration with no lost or duplicated rows, and reaches the same end.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+import subprocess
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from rxr_bench import SUITE_VERSION, __version__
+from rxr_bench.budgets import Budget
+from rxr_bench.build import build_simulator
+from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.errors import RxrBenchError, UsageError
+from rxr_bench.plugins import get_registry
+from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
+from rxr_bench.pretraining import PretrainContext, Pretrainer
+from rxr_bench.resets import ResetSource
+from rxr_bench.resolve import ResolvedRun, RunRequest, resolve_run
+from rxr_bench.torch_env import RxrTorchEnv
+
+CURVE_FIELDS = ("steps", "wall_time", "mean_return", "success_rate", "episode_length",
+                "mean_rotation_z", "episodes")  # fmt: skip
+SIM_THREADS = 2
+
+
+def write_atomic(path: Path, text: str) -> None:
+    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
+    with os.fdopen(handle, "w") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.chmod(temporary, 0o644)
+    os.replace(temporary, path)
+
+
+def write_json(path: Path, value: Any) -> None:
+    write_atomic(path, json.dumps(value, indent=2, default=str) + "\n")
+
+
+def git_commit() -> str:
+    root = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True, text=True, check=True,
+        ).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+    return commit + ("+dirty" if dirty else "")
+
+
+def default_run_dir(request: RunRequest, budget: Budget) -> Path:
+    name = f"{request.method}-{request.task}-{request.object}-{request.simulator}"
+    return Path("runs") / f"{name}-{budget.name}-s{request.seed}"
+
+
+def _options_for(spec_defaults: dict[str, Any], wanted: dict[str, Any]) -> dict[str, Any]:
+    """Budget-sized options, only those the component declares."""
+    return {k: v for k, v in wanted.items() if k in spec_defaults}
+
+
+def build_reset_source(resolved: ResolvedRun, sim, budget: Budget, seed: int, progress: bool):
+    spec = resolved.reset_source.spec
+    method = resolved.method.spec
+    wanted = {
+        "nodes": budget.tree_nodes,
+        "reset_nodes": budget.reset_nodes,
+        "kmax": budget.kmax,
+        "pool": budget.sgs_pool,
+        "anneal_steps": budget.gc_anneal_steps,
+        "progress": progress,
+        **getattr(method, "reset_source_options", {}),
+    }
+    options = _options_for({**spec.defaults(), "progress": None}, wanted)
+    if spec.name != "rxr_tree":
+        options.pop("progress", None)
+    source = spec.load_factory()(sim, resolved.request.task, seed=seed, **options)
+    if not isinstance(source, ResetSource):
+        raise RxrBenchError(f"reset source '{spec.name}' factory returned {type(source).__name__}")
+    return source, options
+
+
+@dataclass
+class RunOutcome:
+    directory: Path
+    summary: dict[str, Any]
+
+
+class Run:
+    """One run directory: creating it, resuming it, and carrying out the stages."""
+
+    def __init__(self, directory: Path, progress: bool = True, log: bool = True) -> None:
+        self.directory = directory
+        self.progress = progress
+        """Progress bars (tree growth, training)."""
+        self.log = log
+        """One line on stderr per stage."""
+        self.checkpoint = directory / "checkpoint.pt"
+
+    # -- configuration -------------------------------------------------------------------
+    @classmethod
+    def create(
+        cls,
+        resolved: ResolvedRun,
+        budget: Budget,
+        directory: Path,
+        progress: bool = True,
+        log: bool = True,
+    ) -> Run:
+        if directory.exists() and any(directory.iterdir()):
+            raise UsageError(
+                f"run directory {directory} already exists; use --resume {directory} to "
+                "continue it or --out to choose another"
+            )
+        directory.mkdir(parents=True, exist_ok=True)
+        run = cls(directory, progress, log)
+        config = {
+            "request": asdict(resolved.request),
+            "budget": budget.as_dict(),
+            "suite_version": SUITE_VERSION,
+            "rxr_bench_version": __version__,
+            "git_commit": git_commit(),
+            "components": resolved.as_dict()["components"],
+            "ppo": asdict(PPOConfig()),
+            "python": platform.python_version(),
+            "torch": torch.__version__,
+            "machine": platform.machine(),
+            "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "command": " ".join(sys.argv),
+        }
+        write_json(directory / "config.json", config)
+        run.set_status("created")
+        return run
+
+    def config(self) -> dict[str, Any]:
+        path = self.directory / "config.json"
+        if not path.exists():
+            raise UsageError(f"{self.directory} is not a run directory (no config.json)")
+        return json.loads(path.read_text())
+
+    def set_status(self, status: str, **extra: Any) -> None:
+        write_json(
+            self.directory / "status.json",
+            {"status": status, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **extra},
+        )
+
+    def write_curve(self, rows: list[dict[str, float]]) -> None:
+        buffer = io.StringIO()
+        writer = csv.DictWriter(buffer, fieldnames=CURVE_FIELDS, extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+        write_atomic(self.directory / "curve.csv", buffer.getvalue())
+
+    # -- the stages ----------------------------------------------------------------------
+    def execute(self) -> dict[str, Any]:
+        config = self.config()
+        request = RunRequest(**config["request"])
+        budget = Budget(**config["budget"])
+        resolved = resolve_run(get_registry(), request)
+        resolved.require_built()
+        self.set_status("running")
+        try:
+            summary = self._stages(resolved, budget)
+        except KeyboardInterrupt:
+            self.set_status("interrupted", resume=f"rxr-bench run --resume {self.directory}")
+            raise
+        except BaseException as exc:
+            self.set_status("failed", error=f"{type(exc).__name__}: {exc}")
+            raise
+        self.set_status("complete", steps=summary["train_steps_done"])
+        return summary
+
+    def _stages(self, resolved: ResolvedRun, budget: Budget) -> dict[str, Any]:
+        request = resolved.request
+        torch.manual_seed(request.seed)
+        torch.set_num_threads(1)
+        options = {"nthread": SIM_THREADS} if request.simulator == "mujoco" else None
+        sim = build_simulator(get_registry(), request.simulator, request.object, options=options)
+        try:
+            task = load_task(request.task)
+            self._stage("resets")
+            source, source_options = build_reset_source(
+                resolved, sim, budget, request.seed, self.progress
+            )
+            if hasattr(source, "result"):
+                tree = source.result
+                write_json(
+                    self.directory / "tree.json",
+                    {"key": tree.key, "path": str(tree.path), "nodes": len(tree.tree),
+                     "reset_states": len(source.states()), "options": source_options},
+                )  # fmt: skip
+            batch = EpisodeBatch(task, sim, budget.num_envs, "down", source)
+            env = RxrTorchEnv(batch, source, seed=request.seed)
+            config = PPOConfig()
+            net = ActorCritic.create(
+                batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints, config
+            )
+            trainer = PPOTrainer(
+                env, net, config, budget.train_steps, budget.rollout_steps, budget.ppo_epochs,
+                budget.minibatch, request.seed, self.checkpoint,
+            )  # fmt: skip
+            if self.checkpoint.exists():
+                trainer.load()
+            elif resolved.pretraining is not None:
+                self._stage("pretrain")
+                context = PretrainContext(
+                    sim, task, request.task, env, net, config, budget, request.seed, self.progress
+                )
+                factory = resolved.pretraining.spec.load_factory()
+                pretrainer = factory(context, **resolved.pretraining.spec.defaults())
+                if not isinstance(pretrainer, Pretrainer):
+                    raise RxrBenchError(
+                        f"pretraining '{resolved.pretraining.spec.name}' factory returned "
+                        f"{type(pretrainer).__name__}"
+                    )
+                write_json(self.directory / "pretraining.json", pretrainer.run(context))
+                trainer.save()  # step 0: a resume never repeats pre-training
+            else:
+                trainer.save()
+            self._stage("train")
+            self._train(trainer, budget)
+            self._stage("evaluate")
+            evaluation = evaluate(net, task, sim, budget.eval_episodes, request.seed)
+            write_json(self.directory / "evaluation.json", evaluation)
+        finally:
+            sim.close()
+        return {
+            "run_dir": str(self.directory),
+            "method": request.method,
+            "task": request.task,
+            "object": request.object,
+            "simulator": request.simulator,
+            "seed": request.seed,
+            "budget": budget.name,
+            "train_steps_done": trainer.steps,
+            "train_seconds": trainer.wall_time(),
+            "final_curve_row": trainer.curve[-1] if trainer.curve else None,
+            "evaluation": evaluation,
+        }
+
+    def _stage(self, name: str) -> None:
+        if self.log:
+            print(f"rxr-bench run: {name} ({self.directory})", file=sys.stderr, flush=True)
+
+    def _train(self, trainer: PPOTrainer, budget: Budget) -> None:
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+
+            bar = tqdm(total=budget.train_steps, initial=trainer.steps, desc="train",
+                       unit="step", leave=False)  # fmt: skip
+
+        def on_iteration(t: PPOTrainer, row: dict[str, float]) -> None:
+            self.write_curve(t.curve)
+            if bar is not None:
+                bar.n = min(t.steps, budget.train_steps)
+                bar.set_postfix(ret=f"{row['mean_return']:.2f}", refresh=False)
+                bar.refresh()
+
+        try:
+            self.write_curve(trainer.curve)
+            trainer.train(on_iteration)
+        finally:
+            if bar is not None:
+                bar.close()
+
+
+@torch.no_grad()
+def evaluate(net: ActorCritic, task, sim, episodes: int, seed: int) -> dict[str, Any]:
+    """Deterministic policy (the squashed mean), ``episodes`` episodes from the object's
+    documented initial grasp (goals of goal tasks drawn from ``seed``), run to their end."""
+    batch = EpisodeBatch(task, sim, episodes, "down", None)
+    batch.reset(np.arange(episodes), np.random.default_rng(10_000 + seed))
+    returns = np.zeros(episodes)
+    done = np.zeros(episodes, dtype=bool)
+    success = np.zeros(episodes, dtype=bool)
+    rotation = np.zeros(episodes)
+    length = np.zeros(episodes, dtype=int)
+    while not done.all():
+        obs = torch.from_numpy(batch.observe())
+        actions = net.actor.mean_action(obs).numpy().astype(float)
+        reward, info = batch.step(actions)
+        active = ~done
+        returns[active] += reward[active]
+        length[active] += 1
+        success[active] |= info["success"][active]
+        rotation[active] = info["rotation_z"][active]
+        done |= info["terminated"] | info["truncated"]
+    return {
+        "episodes": episodes,
+        "start": "initial grasp",
+        "mean_return": float(returns.mean()),
+        "success_rate": float(success.mean()),
+        "mean_rotation_z": float(rotation.mean()),
+        "median_revolutions": float(np.median(np.trunc(rotation / (2 * np.pi)))),
+        "mean_episode_length": float(length.mean()),
+        "returns": returns.tolist(),
+    }

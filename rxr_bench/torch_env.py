@@ -1,0 +1,103 @@
+"""A native torchrl ``EnvBase`` over the batched episodes (batch size ``[N]``).
+
+It steps all N copies through one batched simulator call, like
+:class:`rxr_bench.envs.BatchedTaskEnv`, but speaks TensorDicts, so torchrl's collector,
+GAE and PPO loss use it directly; partial resets come through torchrl's ``"_reset"`` mask.
+It also connects the reset source to training: visited states go to
+:meth:`ResetSource.observe` (explored restarts) and gravity follows
+:meth:`ResetSource.gravity` (the gravity curriculum).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from rxr_bench.envs import EpisodeBatch
+from rxr_bench.resets import ResetSource
+
+INFO_KEYS = ("rotation_z", "success", "dropped")
+
+
+class RxrTorchEnv(EnvBase):
+    def __init__(self, batch: EpisodeBatch, reset_source: ResetSource | None, seed: int = 0):
+        super().__init__(batch_size=torch.Size([batch.n]), device="cpu")
+        self.batch = batch
+        self.reset_source = reset_source
+        self.rng = np.random.default_rng(seed)
+        self.total_steps = 0
+        n, obs = batch.n, batch.observation_space.shape[0]
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(n, obs), dtype=torch.float32),
+            critic_observation=Unbounded(shape=(n, batch.critic_size), dtype=torch.float32),
+            **{key: Unbounded(shape=(n, 1), dtype=torch.float32) for key in INFO_KEYS},
+            shape=(n,),
+        )
+        self.action_spec = Bounded(-1.0, 1.0, shape=(n, batch.n_joints), dtype=torch.float32)
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32)
+        self._apply_gravity()
+
+    def _apply_gravity(self) -> None:
+        if self.reset_source is None:
+            return
+        gravity = self.reset_source.gravity(self.total_steps)
+        if gravity is not None:
+            self.batch.sim.set_gravity(gravity * self.batch.up_sign)
+
+    def set_total_steps(self, steps: int) -> None:
+        """Resume the step count that schedules (the gravity curriculum) depend on."""
+        self.total_steps = int(steps)
+        self._apply_gravity()
+
+    def _observation(self, info: dict[str, np.ndarray] | None = None) -> dict[str, torch.Tensor]:
+        n = self.batch.n
+        out = {
+            "observation": torch.from_numpy(self.batch.observe()),
+            "critic_observation": torch.from_numpy(self.batch.critic_observe()),
+        }
+        for key in INFO_KEYS:
+            values = np.zeros(n) if info is None else np.asarray(info[key], dtype=float)
+            out[key] = torch.from_numpy(values.astype(np.float32)).reshape(n, 1)
+        return out
+
+    def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
+        n = self.batch.n
+        mask = None
+        if tensordict is not None and "_reset" in tensordict.keys():
+            mask = tensordict.get("_reset").reshape(n).numpy()
+        index = np.arange(n) if mask is None else np.flatnonzero(mask)
+        self.batch.reset(index, self.rng)
+        done = torch.zeros(n, 1, dtype=torch.bool)
+        return TensorDict(
+            {**self._observation(), "done": done, "terminated": done.clone(),
+             "truncated": done.clone()},
+            batch_size=self.batch_size,
+        )  # fmt: skip
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        actions = tensordict.get("action").detach().numpy().astype(float)
+        reward, info = self.batch.step(np.clip(actions, -1.0, 1.0))
+        terminated, truncated = info["terminated"], info["truncated"]
+        if self.reset_source is not None:
+            alive = ~terminated
+            self.reset_source.observe(self.batch.states[alive])
+        self.total_steps += self.batch.n
+        self._apply_gravity()
+        n = self.batch.n
+        as_column = lambda values: torch.from_numpy(np.asarray(values)).reshape(n, 1)  # noqa: E731
+        return TensorDict(
+            {
+                **self._observation(info),
+                "reward": as_column(reward.astype(np.float32)),
+                "done": as_column(terminated | truncated),
+                "terminated": as_column(terminated),
+                "truncated": as_column(truncated),
+            },
+            batch_size=self.batch_size,
+        )
+
+    def _set_seed(self, seed: int | None) -> None:
+        self.rng = np.random.default_rng(seed)
