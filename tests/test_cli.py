@@ -76,12 +76,6 @@ def test_negative_seed_is_a_usage_error(cli: CliRunner) -> None:
     assert "seed must be a non-negative integer" in result.stderr
 
 
-def test_run_resolves_everything_then_says_what_is_not_built(cli: CliRunner) -> None:
-    result = cli("run", "--method", "rxr_ipt", "--task", "gait", "--object", "U")
-    assert result.returncode == 3
-    assert "cannot run yet, not built: pretraining scheme 'ipt'" in result.stderr
-
-
 def test_run_dry_run_prints_the_resolved_plan(cli: CliRunner) -> None:
     result = cli(
         "run", "--method", "fi_ipt", "--task", "g2r", "--object", "L", "--dry-run", "--json"

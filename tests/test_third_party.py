@@ -45,11 +45,16 @@ def test_the_example_reset_source_factory_loads_lazily(example_site: Path) -> No
     import sys
 
     code = (
-        "import sys; from rxr_bench.plugins import get_registry;"
+        "import sys, numpy as np; from rxr_bench.plugins import get_registry;"
+        "from rxr_bench.build import build_simulator;"
         "spec = get_registry().get('reset_source', 'jittered_fi');"
         "assert 'rxr_bench_example_plugin.resets' not in sys.modules;"
-        "source = spec.load_factory()([0.1, 0.2], sigma=0.0, seed=1);"
-        "print(source.sample())"
+        "sim = build_simulator(get_registry(), 'mujoco', 'cube');"
+        "source = spec.load_factory()(sim, 'gait', seed=1, sigma=0.0);"
+        "states = source.sample(np.random.default_rng(0), 3);"
+        "grasp = sim.readout(sim.initial_state()); got = sim.readout(states);"
+        "print(states.shape == (3, sim.state_size) and np.allclose(got.q, grasp.q)"
+        " and np.allclose(got.object_pos, grasp.object_pos))"
     )
     result = subprocess.run(
         [sys.executable, "-c", code],
@@ -58,7 +63,7 @@ def test_the_example_reset_source_factory_loads_lazily(example_site: Path) -> No
         env={"PYTHONPATH": str(example_site), "PATH": ""},
     )
     assert result.returncode == 0, result.stderr
-    assert result.stdout.strip() == "[0.1, 0.2]"
+    assert result.stdout.strip() == "True"
 
 
 def test_the_third_party_method_is_refused_on_a_task_its_source_does_not_serve(

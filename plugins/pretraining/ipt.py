@@ -8,8 +8,9 @@
 2. Behaviour cloning: the actor's mean action regresses the labels (MSE), ``bc_epochs``
    epochs of Adam.
 3. Critic pre-training: rollouts of the imitation policy (``critic_steps`` environment steps,
-   paper: 2M) train the critic on GAE value targets, so PPO does not start from a random
-   critic that would wash the imitation policy out.
+   paper: 2M) train the critic on lambda = 1 returns (bootstrapped only where a batch cuts an
+   episode), so PPO does not start from a random critic that would wash the imitation policy
+   out.
 
 It reports the actor's MSE on its own training pairs before and after cloning, and the
 critic's value loss on a held-out batch of imitation rollouts before and after.
@@ -37,8 +38,10 @@ BETA = 2.0
 """Paper: beta = 2."""
 BC_LEARNING_RATE = 1e-3
 BC_BATCH = 256
-CRITIC_EPOCHS = 4
+CRITIC_EPOCHS = 8
 CRITIC_BATCH = 256
+CRITIC_LEARNING_RATE = 1e-3
+"""Higher than PPO's: the critic starts at zero and must reach returns of order 10."""
 
 
 def demonstrations(context: PretrainContext) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
@@ -103,6 +106,11 @@ class ImitationPretraining(Pretrainer):
         }
 
     def _pretrain_critic(self, context: PretrainContext) -> dict[str, float]:
+        """Alg. 3, value pre-training: collect rollouts of the imitation policy, then regress
+        the critic on their returns. The returns are lambda = 1 (Monte Carlo) returns,
+        bootstrapped with the untrained critic only where a batch cuts an episode, so the
+        targets are fixed and the regression is well posed. One copy in five is held out to
+        measure the value loss before and after."""
         env, net = context.env, context.net
         frames = env.batch.n * 64
         iterations = max(2, math.ceil(context.budget.critic_steps / frames))
@@ -113,46 +121,43 @@ class ImitationPretraining(Pretrainer):
             total_frames=iterations * frames,
             auto_register_policy_transforms=False,
         )
-        critic = net.critic
-        optimizer = torch.optim.Adam(critic.net.parameters(), lr=3e-4)
-        held_out = None
-        before = float("nan")
-
-        def value_loss(batch) -> float:
-            with torch.no_grad():
-                prediction = critic(batch.get("critic_observation"))
-            return float(((prediction - batch.get("mc_target")) ** 2).mean())
-
+        fixed = PPOConfig(**{**asdict(context.config), "lmbda": 1.0})
+        observations, targets = [], []
         try:
-            for i, batch in enumerate(collector):
-                if i == 0:
-                    # Held-out imitation rollouts, with fixed targets: lambda = 1 returns,
-                    # which depend on the critic only where a batch cuts an episode.
-                    critic.norm.update(batch.get("critic_observation"))
-                    held_out = batch.clone()
-                    fixed = PPOConfig(**{**asdict(context.config), "lmbda": 1.0})
-                    value_targets(held_out, net, fixed)
-                    held_out.set("mc_target", held_out.get("value_target").clone())
-                    before = value_loss(held_out)
-                    continue
-                for _ in range(CRITIC_EPOCHS):
-                    value_targets(batch, net, context.config)
-                    flat = batch.reshape(-1)
-                    order = torch.randperm(flat.numel())
-                    for start in range(0, flat.numel(), CRITIC_BATCH):
-                        part = flat[order[start : start + CRITIC_BATCH]]
-                        loss = (
-                            (critic(part.get("critic_observation")) - part.get("value_target")) ** 2
-                        ).mean()
-                        optimizer.zero_grad()
-                        loss.backward()
-                        optimizer.step()
+            for batch in collector:
+                value_targets(batch, net, fixed)
+                observations.append(batch.get("critic_observation"))
+                targets.append(batch.get("value_target"))
         finally:
             collector.shutdown()
-        assert held_out is not None
-        after = value_loss(held_out)
+        obs = torch.cat(observations, dim=1)  # [copies, steps, features]
+        target = torch.cat(targets, dim=1)
+        held = torch.arange(env.batch.n) % 5 == 0
+        train_obs, train_target = (
+            obs[~held].reshape(-1, obs.shape[-1]),
+            target[~held].reshape(-1, 1),
+        )
+        test_obs, test_target = obs[held].reshape(-1, obs.shape[-1]), target[held].reshape(-1, 1)
+        critic = net.critic
+        critic.norm.update(train_obs)
+
+        def loss_on(x: torch.Tensor, y: torch.Tensor) -> float:
+            with torch.no_grad():
+                return float(((critic(x) - y) ** 2).mean())
+
+        before = loss_on(test_obs, test_target)
+        optimizer = torch.optim.Adam(critic.net.parameters(), lr=CRITIC_LEARNING_RATE)
+        generator = torch.Generator().manual_seed(context.seed)
+        for _ in range(CRITIC_EPOCHS):
+            order = torch.randperm(len(train_obs), generator=generator)
+            for start in range(0, len(train_obs), CRITIC_BATCH):
+                index = order[start : start + CRITIC_BATCH]
+                loss = ((critic(train_obs[index]) - train_target[index]) ** 2).mean()
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
         return {
             "critic_steps": iterations * frames,
             "critic_loss_before": before,
-            "critic_loss_after": after,
+            "critic_loss_after": loss_on(test_obs, test_target),
         }

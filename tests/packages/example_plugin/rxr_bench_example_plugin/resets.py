@@ -2,17 +2,33 @@
 
 from __future__ import annotations
 
-import random
-from collections.abc import Sequence
+import numpy as np
+
+from rxr_bench.resets import ResetSource
+from rxr_bench.simulator import Simulator
 
 
-class JitteredFixedInit:
-    """Returns the fixed initial joint positions plus Gaussian noise of ``sigma`` radians."""
+class JitteredFixedInit(ResetSource):
+    """The object's initial grasp with every joint's position and setpoint jittered by
+    Gaussian noise of ``sigma`` radians (the physics settles the rest)."""
 
-    def __init__(self, initial_joints: Sequence[float], sigma: float = 0.05, seed: int = 0):
-        self.initial_joints = list(initial_joints)
+    name = "jittered_fi"
+
+    def __init__(self, sim: Simulator, task: str, seed: int = 0, sigma: float = 0.05) -> None:
+        super().__init__(sim, task, seed)
         self.sigma = sigma
-        self.rng = random.Random(seed)
+        self.grasp = sim.readout(sim.initial_state())
 
-    def sample(self) -> list[float]:
-        return [q + self.rng.gauss(0.0, self.sigma) for q in self.initial_joints]
+    def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        states = []
+        for _ in range(n):
+            noise = rng.normal(0.0, self.sigma, size=self.grasp.q.shape[1])
+            states.append(
+                self.sim.make_state(
+                    self.grasp.q[0] + noise,
+                    self.grasp.object_pos[0],
+                    self.grasp.object_quat[0],
+                    setpoint=self.grasp.setpoint[0] + noise,
+                )
+            )
+        return np.stack(states)

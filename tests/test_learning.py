@@ -1,0 +1,172 @@
+"""The main job end to end: every method on the smoke budget, IPT, interrupt and resume."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from rxr_bench.budgets import get_budget, override
+from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.errors import UsageError
+from rxr_bench.plugins import get_registry
+from rxr_bench.ppo import ActorCritic, PPOConfig
+from rxr_bench.pretraining import PretrainContext
+from rxr_bench.resolve import RunRequest, resolve_run
+from rxr_bench.runner import Run
+from rxr_bench.torch_env import RxrTorchEnv
+from tests.conftest import SCRIPTS, CliRunner
+
+METHODS = ["rxr", "rxr_ipt", "sgs", "er", "fi", "fi_ipt", "gc"]
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("cache")
+
+
+@pytest.fixture
+def shared_cache(cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
+    return cache
+
+
+def _run(method: str, out: Path, simulator: str = "mujoco") -> tuple[Run, dict]:
+    request = RunRequest(method=method, task="gait", object="cube", simulator=simulator)
+    resolved = resolve_run(get_registry(), request)
+    run = Run.create(resolved, get_budget("smoke"), out, progress=False, log=False)
+    return run, run.execute()
+
+
+def _check_run_dir(directory: Path, budget_steps: int) -> list[dict]:
+    config = json.loads((directory / "config.json").read_text())
+    assert config["budget"]["name"] == "smoke" and config["suite_version"]
+    assert config["git_commit"]
+    assert json.loads((directory / "status.json").read_text())["status"] == "complete"
+    rows = list(csv.DictReader((directory / "curve.csv").open()))
+    assert rows and float(rows[-1]["steps"]) >= budget_steps
+    steps = [float(r["steps"]) for r in rows]
+    assert steps == sorted(set(steps))  # no duplicated rows
+    state = torch.load(directory / "checkpoint.pt", weights_only=True)
+    assert state["steps"] == int(steps[-1])
+    evaluation = json.loads((directory / "evaluation.json").read_text())
+    assert evaluation["episodes"] == get_budget("smoke").eval_episodes
+    assert np.isfinite(evaluation["mean_return"])
+    return rows
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_every_method_completes_the_smoke_budget_on_mujoco(
+    method: str, shared_cache: Path, tmp_path: Path
+) -> None:
+    run, summary = _run(method, tmp_path / method)
+    assert summary["train_steps_done"] >= get_budget("smoke").train_steps
+    _check_run_dir(run.directory, get_budget("smoke").train_steps)
+    uses_tree = method in ("rxr", "rxr_ipt")
+    assert (run.directory / "tree.json").exists() == uses_tree
+    if method.endswith("ipt"):
+        figures = json.loads((run.directory / "pretraining.json").read_text())
+        assert figures["bc_mse_after"] < figures["bc_mse_before"]
+        assert Path(figures["tree_path"]).exists()
+
+
+def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(shared_cache: Path, tmp_path: Path) -> None:
+    run, summary = _run("rxr_ipt", tmp_path / "pybullet", simulator="pybullet")
+    assert summary["simulator"] == "pybullet"
+    _check_run_dir(run.directory, get_budget("smoke").train_steps)
+
+
+def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
+    """After cloning, the actor's MSE on its own pairs is far below the untrained actor's;
+    after critic pre-training, the value loss on held-out imitation rollouts is lower."""
+    budget = override(get_budget("smoke"), ["critic_steps=6144", "bc_epochs=200"])
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    try:
+        batch = EpisodeBatch(task, sim, 8)
+        env = RxrTorchEnv(batch, None, seed=0)
+        config = PPOConfig()
+        net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
+        context = PretrainContext(sim, task, "gait", env, net, config, budget, seed=0)
+        spec = get_registry().get("pretraining", "ipt")
+        figures = spec.load_factory()(context).run(context)
+    finally:
+        sim.close()
+    assert figures["pairs"] > 10
+    assert figures["bc_mse_after"] < 0.5 * figures["bc_mse_before"], figures
+    assert figures["critic_loss_after"] < figures["critic_loss_before"], figures
+
+
+def test_killed_run_resumes_without_lost_or_duplicated_steps(
+    shared_cache: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "killed"
+    env = {**os.environ, "RXR_BENCH_CACHE": str(shared_cache)}
+    command = [str(SCRIPTS / "rxr-bench"), "run", "--method", "fi", "--task", "gait",
+               "--object", "cube", "--budget", "smoke", "--set", "train_steps=8192",
+               "--out", str(out), "--no-progress"]  # fmt: skip
+    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    deadline = time.time() + 120
+    while time.time() < deadline:
+        curve = out / "curve.csv"
+        if curve.exists() and len(curve.read_text().splitlines()) >= 4:  # 3 iterations done
+            break
+        time.sleep(0.2)
+    process.send_signal(signal.SIGKILL)
+    process.wait()
+    status = json.loads((out / "status.json").read_text())["status"]
+    assert status == "running"  # killed: nobody could write anything else
+    resumed = subprocess.run(
+        [str(SCRIPTS / "rxr-bench"), "run", "--resume", str(out), "--no-progress", "--json"],
+        env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert resumed.returncode == 0, resumed.stderr
+    rows = list(csv.DictReader((out / "curve.csv").open()))
+    steps = [int(float(r["steps"])) for r in rows]
+    frames = 8 * 64
+    assert steps == list(range(frames, 8192 + 1, frames))
+    assert json.loads(resumed.stdout)["train_steps_done"] == 8192
+
+
+def test_run_usage_errors_exit_2(cli: CliRunner, tmp_path: Path) -> None:
+    base = ["run", "--method", "fi", "--task", "gait", "--object", "cube"]
+    bad_budget = cli(*base, "--budget", "smok")
+    assert bad_budget.returncode == 2 and "did you mean 'smoke'?" in bad_budget.stderr
+    bad_field = cli(*base, "--set", "trainsteps=5")
+    assert bad_field.returncode == 2 and "unknown budget field 'trainsteps'" in bad_field.stderr
+    not_a_run = cli("run", "--resume", str(tmp_path))
+    assert not_a_run.returncode == 2 and "is not a run directory" in not_a_run.stderr
+    (tmp_path / "taken").mkdir()
+    (tmp_path / "taken" / "file").write_text("x")
+    taken = cli(*base, "--out", str(tmp_path / "taken"))
+    assert taken.returncode == 2 and "already exists" in taken.stderr
+
+
+def test_budget_overrides_are_recorded_as_custom() -> None:
+    budget = override(get_budget("smoke"), ["train_steps=1024"])
+    assert budget.name == "smoke+custom" and budget.train_steps == 1024
+    assert override(get_budget("smoke"), []) is get_budget("smoke")
+    with pytest.raises(UsageError, match="must be at least 1"):
+        override(get_budget("smoke"), ["train_steps=0"])
+
+
+def test_a_third_party_method_runs_end_to_end(
+    cli: CliRunner, example_site: Path, tmp_path: Path, shared_cache: Path
+) -> None:
+    result = cli(
+        "run", "--method", "jittered", "--task", "gait", "--object", "cube", "--budget",
+        "smoke", "--set", "train_steps=1024", "--out", str(tmp_path / "jit"), "--json",
+        sites=(example_site,), env={"RXR_BENCH_CACHE": str(shared_cache)},
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    config = json.loads((tmp_path / "jit" / "config.json").read_text())
+    assert config["components"]["reset_source"]["plugin"]["distribution"] == (
+        "rxr-bench-example-plugin"
+    )
