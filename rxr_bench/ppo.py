@@ -28,7 +28,7 @@ from torch import nn
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage, ReplayBuffer
 from torchrl.data.replay_buffers.samplers import SamplerWithoutReplacement
-from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
@@ -92,7 +92,9 @@ def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
 
 
 class GaussianActor(nn.Module):
-    """obs -> (loc, scale): a normalised MLP mean and a learned state-independent std."""
+    """obs -> (loc, scale): a squashed MLP mean in [-1, 1] and a learned state-independent
+    std. Actions are drawn from the Gaussian and clipped to the action space by the
+    environment (CleanRL's choice; cheaper than a tanh-transformed distribution)."""
 
     def __init__(self, obs: int, actions: int, config: PPOConfig) -> None:
         super().__init__()
@@ -101,7 +103,7 @@ class GaussianActor(nn.Module):
         self.log_std = nn.Parameter(torch.full((actions,), math.log(config.init_std)))
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        loc = self.net(self.norm(obs))
+        loc = torch.tanh(self.net(self.norm(obs)))
         return loc, self.log_std.exp().expand_as(loc)
 
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
@@ -134,8 +136,7 @@ class ActorCritic:
             module,
             in_keys=["loc", "scale"],
             spec=env.action_spec,
-            distribution_class=TanhNormal,
-            distribution_kwargs={"low": -1.0, "high": 1.0},
+            distribution_class=IndependentNormal,
             return_log_prob=True,
         )
 
@@ -299,11 +300,11 @@ class PPOTrainer:
             collector.shutdown()
 
     def update(self, batch: TensorDictBase, buffer: ReplayBuffer) -> None:
+        with torch.no_grad():
+            self.loss.value_estimator(batch)  # advantages once per batch, as in CleanRL
+        buffer.empty()
+        buffer.extend(batch.reshape(-1))
         for _ in range(self.epochs):
-            with torch.no_grad():
-                self.loss.value_estimator(batch)
-            buffer.empty()
-            buffer.extend(batch.reshape(-1))
             for _ in range(max(1, self.frames_per_batch // self.minibatch)):
                 sample = buffer.sample()
                 losses = self.loss(sample)
