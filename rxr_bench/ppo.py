@@ -11,9 +11,9 @@ them, as the paper trains all its tasks with one asymmetric-critic PPO).
 
 from __future__ import annotations
 
+import io
 import logging
 import math
-import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
@@ -32,6 +32,7 @@ from torchrl.modules import IndependentNormal, ProbabilisticActor, ValueOperator
 from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
+from rxr_bench.atomic import write_bytes
 from rxr_bench.torch_env import RxrTorchEnv
 
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines would drown progress
@@ -188,11 +189,9 @@ def value_targets(batch: TensorDictBase, net: ActorCritic, config: PPOConfig) ->
 
 
 def atomic_torch_save(obj: Any, path: Path) -> None:
-    temporary = path.with_name(f".{path.name}.tmp")
-    torch.save(obj, temporary)
-    with open(temporary, "rb") as f:
-        os.fsync(f.fileno())
-    os.replace(temporary, path)
+    buffer = io.BytesIO()
+    torch.save(obj, buffer)
+    write_bytes(path, buffer.getvalue())
 
 
 CurveRow = dict[str, float]

@@ -22,11 +22,9 @@ from __future__ import annotations
 import csv
 import io
 import json
-import os
 import platform
 import subprocess
 import sys
-import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -36,6 +34,7 @@ import numpy as np
 import torch
 
 from rxr_bench import SUITE_VERSION, __version__
+from rxr_bench.atomic import write_text
 from rxr_bench.budgets import Budget
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
@@ -52,18 +51,8 @@ CURVE_FIELDS = ("steps", "wall_time", "mean_return", "success_rate", "episode_le
 SIM_THREADS = 2
 
 
-def write_atomic(path: Path, text: str) -> None:
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    with os.fdopen(handle, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.chmod(temporary, 0o644)
-    os.replace(temporary, path)
-
-
 def write_json(path: Path, value: Any) -> None:
-    write_atomic(path, json.dumps(value, indent=2, default=str) + "\n")
+    write_text(path, json.dumps(value, indent=2, default=str) + "\n")
 
 
 def git_commit() -> str:
@@ -184,7 +173,7 @@ class Run:
         writer = csv.DictWriter(buffer, fieldnames=CURVE_FIELDS, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
-        write_atomic(self.directory / "curve.csv", buffer.getvalue())
+        write_text(self.directory / "curve.csv", buffer.getvalue())
 
     # -- the stages ----------------------------------------------------------------------
     def execute(self) -> dict[str, Any]:

@@ -26,7 +26,7 @@ from rxr_bench.grasp import (
 )
 from rxr_bench.hand import finger_ik
 from rxr_bench.resets import ResetSource, StabilityCheck
-from rxr_bench.rotations import quat_from_axis_angle, quat_multiply
+from rxr_bench.rotations import quat_from_axis_angle, quat_multiply, uniform_quaternions
 from rxr_bench.simulator import Simulator
 from rxr_bench.task import MIN_TIPS_FOR_GRASP
 from rxr_bench.tree.space import MAX_TILT
@@ -36,15 +36,6 @@ DEPTH_NOISE = 0.005
 BATCH = 32
 MIN_AIM_RADIUS = 0.02
 """Closing targets aim no nearer the palm axis than this (m), within every finger's reach."""
-
-
-def _uniform_quats(rng: np.random.Generator, n: int) -> np.ndarray:
-    u1, u2, u3 = rng.random((3, n))
-    a, b = np.sqrt(1 - u1), np.sqrt(u1)
-    return np.stack(
-        [a * np.sin(2 * np.pi * u2), a * np.cos(2 * np.pi * u2),
-         b * np.sin(2 * np.pi * u3), b * np.cos(2 * np.pi * u3)], axis=-1,
-    )  # fmt: skip
 
 
 class StableGraspSampler(ResetSource):
@@ -74,7 +65,7 @@ class StableGraspSampler(ResetSource):
             tilt = quat_from_axis_angle(tilt_axis + 1e-12, rng.uniform(0, MAX_TILT, n))
             z = quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), yaw)
             return quat_multiply(tilt, z), yaw
-        quats = _uniform_quats(rng, n)
+        quats = uniform_quaternions(rng, n)
         yaw = 2 * np.arctan2(quats[:, 3], quats[:, 0])
         return quats, yaw
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rxr_bench.rotations import uniform_quaternions
 from rxr_bench.task import GoalTask
 
 C = -10.0
@@ -32,21 +33,6 @@ OBJECT_ANGULAR_SPEED_THRESHOLD = 0.5
 """rad/s: the object is not still spinning through the goal."""
 EPISODE_STEPS = 100
 """10 s at 10 Hz."""
-
-
-def uniform_quaternions(rng: np.random.Generator, n: int) -> np.ndarray:
-    """``n`` orientations uniform over SO(3) (Shoemake's method), (w, x, y, z)."""
-    u1, u2, u3 = rng.random((3, n))
-    a, b = np.sqrt(1 - u1), np.sqrt(u1)
-    return np.stack(
-        [
-            a * np.sin(2 * np.pi * u2),
-            a * np.cos(2 * np.pi * u2),
-            b * np.sin(2 * np.pi * u3),
-            b * np.cos(2 * np.pi * u3),
-        ],
-        axis=-1,
-    )
 
 
 class Reorient(GoalTask):

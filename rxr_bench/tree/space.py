@@ -4,8 +4,8 @@ A tree node is described, for sampling and distances, by its joint positions ``q
 object orientation. Two kinds of tree:
 
 - ``gait`` (the finger-gaiting task): the orientation is the accumulated (unwrapped) rotation
-  ``psi`` about the hand's z axis plus the tilt, the swing of the object's z... axes away from
-  the root, as a 2-vector (rotation-vector x and y of the swing part). Samples draw ``psi``
+  ``psi`` about the hand's z axis plus the tilt: the swing of the object away from the root about a
+  horizontal axis, as a 2-vector (the x and y of the swing's rotation vector). Samples draw ``psi``
   uniformly from ``[-YAW_RANGE, YAW_RANGE]`` and tilts uniformly within ``MAX_TILT``; the
   distance never wraps, so the tree keeps being pulled around the circle (a sampler that draws
   absolute yaw in [-pi, pi] with a wrapping distance stops pulling once its branches meet, as a
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rxr_bench.rotations import quat_angle, quat_conjugate, quat_multiply
+from rxr_bench.rotations import quat_angle, quat_conjugate, quat_multiply, uniform_quaternions
 
 SPACE_VERSION = "1"
 JOINT_WEIGHT = 0.1
@@ -117,17 +117,7 @@ class OrientationSpace(TreeSpace):
 
     def sample(self, rng: np.random.Generator) -> Sample:
         q = self.sample_joints(rng)
-        u1, u2, u3 = rng.random(3)
-        a, b = math.sqrt(1 - u1), math.sqrt(u1)
-        quat = np.array(
-            [
-                a * math.sin(2 * math.pi * u2),
-                a * math.cos(2 * math.pi * u2),
-                b * math.sin(2 * math.pi * u3),
-                b * math.cos(2 * math.pi * u3),
-            ]
-        )
-        return Sample(q, quat)
+        return Sample(q, uniform_quaternions(rng, 1)[0])
 
     def describe(self, quat: np.ndarray, rotation_z: np.ndarray) -> np.ndarray:
         return np.asarray(quat, dtype=float)

@@ -17,7 +17,6 @@ import hashlib
 import json
 import os
 import sys
-import tempfile
 import zipfile
 from dataclasses import asdict
 from pathlib import Path
@@ -26,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from rxr_bench import SUITE_VERSION
+from rxr_bench.atomic import write_bytes
 from rxr_bench.grasp import GRASP_VERSION
 from rxr_bench.simulator import Simulator
 from rxr_bench.tree.grrt import GRRT_VERSION, Tree, TreeParams
@@ -60,21 +60,6 @@ def tree_key(identity: dict[str, Any]) -> str:
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(handle, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(temporary, 0o644)
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-
-
 class TreeStore:
     """Trees under ``<root>/trees/<key>.npz`` and ``<key>.json``."""
 
@@ -98,7 +83,7 @@ class TreeStore:
         np.savez_compressed(buffer, **{name: getattr(tree, name) for name in Tree.ARRAYS})
         data = buffer.getvalue()
         npz, meta = self.paths(key)
-        _atomic_write(npz, data)
+        write_bytes(npz, data)
         record = {
             "key": key,
             "identity": identity,
@@ -107,7 +92,7 @@ class TreeStore:
             "rng_state": rng.bit_generator.state,
             **(extra or {}),
         }
-        _atomic_write(meta, json.dumps(record, indent=2, default=str).encode())
+        write_bytes(meta, json.dumps(record, indent=2, default=str).encode())
         return npz
 
     def load(self, key: str) -> tuple[Tree, np.random.Generator, dict[str, Any]] | None:
