@@ -222,6 +222,7 @@ def cmd_tree(args: argparse.Namespace) -> int:
         alpha=args.alpha,
         seed=args.seed,
         speed_limit=args.speed_limit,
+        min_tips=args.min_tips,
     )
     store = TreeStore(Path(args.cache)) if args.cache else TreeStore()
     try:
@@ -386,6 +387,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="stricter stability check: object speed limit at the end of the hold, m/s",
+    )
+    tree.add_argument(
+        "--min-tips",
+        type=int,
+        default=2,
+        help="fingertips that must touch the object at every node (default: 2)",
     )
     tree.add_argument(
         "--hold-sample",

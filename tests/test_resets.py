@@ -49,7 +49,7 @@ def test_every_tree_node_passed_the_stability_check(sim, small_tree) -> None:
     assert StabilityCheck().run(sim, nodes, early_exit=False).all()
     readout = sim.readout(nodes)
     assert (readout.non_tip_contact == 0).all()
-    assert (readout.tip_contact.sum(axis=-1) >= 1).all()
+    assert (readout.tip_contact.sum(axis=-1) >= PARAMS.min_tips).all()
     assert (np.abs(small_tree.descriptors[:, 1:]) <= MAX_TILT).all()
 
 

@@ -10,8 +10,9 @@ standard deviation of 0.39 rad, more than a fifth of a joint's range per step, w
 quasi-static grasp survives; 0.15 rad as a standard deviation is a small, plausible step.
 
 An action is held for one control period (F), then the candidate must pass:
-- the paper's first condition on every state: the object touches the hand only with
-  fingertips (and touches at least one), and is not tilted past the tree's constraint;
+- the paper's two conditions on every state: the object touches the hand only with
+  fingertips, and with at least ``min_tips`` of them (default two), so a stable grasp is
+  possible; and it is not tilted past the tree's constraint;
 - the stability check (:class:`rxr_bench.resets.StabilityCheck`): held 2 s at its target,
   the object never falls below the drop height.
 
@@ -39,7 +40,7 @@ from rxr_bench.simulator import Simulator
 from rxr_bench.task import twist_about_z
 from rxr_bench.tree.space import SPACES, Sample, TreeSpace
 
-GRRT_VERSION = "1"
+GRRT_VERSION = "2"
 
 
 @dataclass(frozen=True)
@@ -53,6 +54,12 @@ class TreeParams:
     hold_seconds: float = 2.0
     speed_limit: float | None = None
     """Stricter check: also require the object slower than this (m/s) at the end of the hold."""
+    min_tips: int = 2
+    """Fingertips that must touch the object at a node: the paper's second condition, that
+    the contacts allow a stable grasp. Two is the fewest for a precision grasp; the paper's
+    earlier work required three (the fewest without torsional friction) and found the
+    constraint to change the trees little, so it is an option. With one, a tree accepted
+    objects balanced on a single fingertip that merely had not fallen yet."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -194,7 +201,7 @@ class Grower:
         valid = (
             ~diverged
             & (readout.non_tip_contact == 0)
-            & (tips >= 1)
+            & (tips >= self.params.min_tips)
             & (height >= sim.grasp.drop_height)
             & self.space.valid(descriptors)
         )
