@@ -19,6 +19,7 @@ _TREE_OPTIONS = (
     Option("alpha", float, 0.15, "action noise standard deviation (rad)"),
     Option("tree_seed", int, 0, "seed of the tree's growth"),
     Option("speed_limit", float, 0.0, "stricter check: object speed limit after the hold (m/s)"),
+    Option("min_tips", int, 2, "fingertips touching the object at every node"),
 )
 
 

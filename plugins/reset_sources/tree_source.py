@@ -26,6 +26,7 @@ class TreeResets(ResetSource):
         alpha: float = 0.15,
         tree_seed: int = 0,
         speed_limit: float = 0.0,
+        min_tips: int = 2,
         progress: bool = False,
     ) -> None:
         super().__init__(sim, task, seed)
@@ -35,6 +36,7 @@ class TreeResets(ResetSource):
             alpha=alpha,
             seed=tree_seed,
             speed_limit=speed_limit if speed_limit > 0 else None,
+            min_tips=min_tips,
         )
         self.result: TreeResult = grow_or_load(sim, self.params, nodes, progress=progress)
         self.paths: PathSet = extract(self.result.tree, task, reset_nodes, seed=tree_seed)
