@@ -273,6 +273,7 @@ class BatchedTaskEnv(VectorEnv):
             np.repeat(single.low[None], num_envs, 0), np.repeat(single.high[None], num_envs, 0)
         )
         self._rng = np.random.default_rng()
+        self.autoreset_mode = AutoresetMode.SAME_STEP  # read by wrappers such as torchrl's
 
     @property
     def simulator(self) -> Simulator:
