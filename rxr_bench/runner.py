@@ -20,6 +20,7 @@ its last iteration with no lost or duplicated rows, and reaches the same end.
 from __future__ import annotations
 
 import csv
+import inspect
 import io
 import json
 import platform
@@ -44,6 +45,7 @@ from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.resets import ResetSource
 from rxr_bench.resolve import ResolvedRun, RunRequest, resolve_run
+from rxr_bench.simulator import STANDARD_GRAVITY
 from rxr_bench.torch_env import RxrTorchEnv
 
 CURVE_FIELDS = ("steps", "wall_time", "mean_return", "success_rate", "episode_length",
@@ -92,13 +94,12 @@ def build_reset_source(resolved: ResolvedRun, sim, budget: Budget, seed: int, pr
         "kmax": budget.kmax,
         "pool": budget.sgs_pool,
         "anneal_steps": budget.gc_anneal_steps,
-        "progress": progress,
         **getattr(method, "reset_source_options", {}),
     }
-    options = _options_for({**spec.defaults(), "progress": None}, wanted)
-    if spec.name != "rxr_tree":
-        options.pop("progress", None)
-    source = spec.load_factory()(sim, resolved.request.task, seed=seed, **options)
+    options = _options_for(spec.defaults(), wanted)
+    factory = spec.load_factory()
+    extra = {"progress": progress} if "progress" in inspect.signature(factory).parameters else {}
+    source = factory(sim, resolved.request.task, seed=seed, **options, **extra)
     if not isinstance(source, ResetSource):
         raise RxrBenchError(f"reset source '{spec.name}' factory returned {type(source).__name__}")
     return source, options
@@ -242,6 +243,7 @@ class Run:
             else:
                 trainer.save()
             self._stage("train")
+            env.set_total_steps(trainer.steps)  # schedules count PPO steps, not pre-training's
             self._train(trainer, budget)
             self._stage("evaluate")
             evaluation = evaluate(net, task, sim, budget.eval_episodes, request.seed)
@@ -293,6 +295,7 @@ class Run:
 def evaluate(net: ActorCritic, task, sim, episodes: int, seed: int) -> dict[str, Any]:
     """Deterministic policy (the squashed mean), ``episodes`` episodes from the object's
     documented initial grasp (goals of goal tasks drawn from ``seed``), run to their end."""
+    sim.set_gravity(STANDARD_GRAVITY)  # full gravity, whatever a curriculum left it at
     batch = EpisodeBatch(task, sim, episodes, "down", None)
     batch.reset(np.arange(episodes), np.random.default_rng(10_000 + seed))
     returns = np.zeros(episodes)

@@ -26,6 +26,8 @@ from rxr_bench.geometry import ObjectGeometry
 from rxr_bench.grasp import CLOSE_TIME, SETTLE_TIME, GraspDesign, design_grasp
 from rxr_bench.hand import HAND, HandSpec
 
+STANDARD_GRAVITY = -9.81
+"""z component of gravity, palm down (m/s²)."""
 MAX_SPEED = 50.0
 """Any joint or object speed above this (rad/s or m/s) counts as divergence."""
 
@@ -34,7 +36,7 @@ MAX_SPEED = 50.0
 class PhysicsParams:
     """What a simulator lets a user (gravity curriculum) or the sim-to-real stand-in vary."""
 
-    gravity: float = -9.81
+    gravity: float = STANDARD_GRAVITY
     """z component of gravity (m/s²); the gravity curriculum anneals it from 0."""
     friction_scale: float = 1.0
     """Multiplies every sliding friction coefficient (friction randomisation)."""

@@ -5,9 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from rxr_bench.resets import ResetSource
-from rxr_bench.simulator import Simulator
-
-GRAVITY = -9.81
+from rxr_bench.simulator import STANDARD_GRAVITY, Simulator
 
 
 class FixedInit(ResetSource):
@@ -37,4 +35,4 @@ class GravityCurriculum(FixedInit):
         self.anneal_steps = anneal_steps
 
     def gravity(self, env_steps: int) -> float:
-        return GRAVITY * min(1.0, max(0, env_steps) / self.anneal_steps)
+        return STANDARD_GRAVITY * min(1.0, max(0, env_steps) / self.anneal_steps)
