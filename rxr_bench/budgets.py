@@ -4,9 +4,10 @@ Every field can be overridden on the command line (``--set train_steps=20000``);
 overridden budget is recorded as ``<name>+custom`` with the values actually used, so it never
 shares a leaderboard cell with the named one.
 
-Sizes on a 2-core machine (measured, see the closing notes of the learning issue): the gait
-environment steps at ~1,400 env steps/s batched (16 copies, MuJoCo, 2 threads) and PPO
-trains at several hundred env steps/s including updates.
+Sizes on a 2-core machine (measured): the gait environment steps at ~1,400 env steps/s
+batched (16 copies, MuJoCo, 2 threads); PPO trains at ~370 env steps/s including updates and
+the frequent resets of early training, so ``small`` (250k steps, a 1,500-node tree) takes
+about a quarter of an hour.
 """
 
 from __future__ import annotations
@@ -58,7 +59,7 @@ BUDGETS: dict[str, Budget] = {
     ),
     "small": Budget(
         name="small", version="1", tree_nodes=1500, reset_nodes=300, kmax=16,
-        train_steps=400_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
+        train_steps=250_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
         bc_epochs=200, critic_steps=32_768, eval_episodes=10, seeds=3,
         gc_anneal_steps=200_000, sgs_pool=256,
     ),

@@ -18,6 +18,7 @@ critic's value loss on a held-out batch of imitation rollouts before and after.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict
 from typing import Any
@@ -50,16 +51,19 @@ def demonstrations(context: PretrainContext) -> tuple[np.ndarray, np.ndarray, di
     params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax)
     result = grow_or_load(sim, params, budget.tree_nodes, progress=context.progress)
     paths = extract(result.tree, context.task_name, budget.reset_nodes)
-    first, second = [], []
+    # Unique (state, next state) pairs, as the paper counts them: paths share their
+    # ancestors, and each edge is one demonstration however many paths run through it.
+    edges: dict[tuple[int, int], int] = {}
     for path in paths.paths:
-        first.extend(path[:-1])
-        second.extend(path[1:])
-    if not first:
+        for a, b in itertools.pairwise(path):
+            edges.setdefault((int(a), int(b)), int(path[-1]))
+    if not edges:
         raise RuntimeError("the tree has no path with two nodes to imitate")
-    first_idx, second_idx = np.array(first), np.array(second)
+    first_idx = np.array([a for a, _ in edges])
+    second_idx = np.array([b for _, b in edges])
     readout = sim.readout(result.tree.states[first_idx])
     if context.task_name == "reorient":
-        goal = result.tree.quat[[p[-1] for p in paths.paths for _ in p[:-1]]]
+        goal = result.tree.quat[np.array(list(edges.values()))]
     else:
         goal = np.repeat(result.tree.quat[:1], len(first_idx), axis=0)
     observations = context.task.policy_observation(readout, goal).astype(np.float32)
