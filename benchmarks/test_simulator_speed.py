@@ -1,4 +1,13 @@
-"""The MuJoCo backend's batched step against a bare ``mujoco.rollout`` of the same work."""
+"""The MuJoCo backend's batched step against a bare ``mujoco.rollout`` of the same physics.
+
+The hot path (environments and G-RRT step one control period per call) is measured against a
+bare rollout call that does exactly the same physics: the same compiled model, batch,
+controls, thread count and zero initial solver warm start. The floor applies to it.
+
+A multi-period step is also printed against one continuous bare rollout: the backend starts
+every control period from a zero warm start, so that states are exact at period boundaries
+(a restored state continues bit for bit); that costs a few per cent, shown, not asserted.
+"""
 
 from __future__ import annotations
 
@@ -16,31 +25,41 @@ FLOOR = 0.9
 
 def test_mujoco_batched_step_keeps_up_with_bare_rollout(benchmark) -> None:
     sim = build_simulator(get_registry(), "mujoco", "U", options={"nthread": THREADS})
+    pool = mujoco.rollout.Rollout(nthread=THREADS)
     try:
         states = np.repeat(sim.initial_state()[None], BATCH, axis=0)
         rng = np.random.default_rng(0)
         targets = sim.readout(states).setpoint[:, None] + rng.normal(0, 0.1, (BATCH, PERIODS, 15))
         targets = np.clip(targets, sim.hand.joint_ranges[:, 0], sim.hand.joint_ranges[:, 1])
-        # The bare baseline: the same compiled model, batch, controls and thread count.
-        pool = mujoco.rollout.Rollout(nthread=THREADS)
         datas = [mujoco.MjData(sim.model) for _ in range(THREADS)]
-        initial = states[:, : sim.n_full].copy()
-        control = np.repeat(targets, sim.hand.substeps, axis=1)
+        initial = np.ascontiguousarray(states[:, : sim.n_full])
+        n = sim.hand.substeps
+        one_period = np.repeat(targets[:, :1], n, axis=1)
+        zeros = np.zeros((BATCH, sim.model.nv))
         ours, bare = interleaved_best(
+            lambda: sim.step(states, targets[:, :1]),
+            lambda: pool.rollout(sim.model, datas, initial, one_period, initial_warmstart=zeros),
+            rounds=15,
+        )
+        steps = BATCH * n
+        ratio = bare / ours
+        control = np.repeat(targets, n, axis=1)
+        many, continuous = interleaved_best(
             lambda: sim.step(states, targets),
             lambda: pool.rollout(sim.model, datas, initial, control),
         )
-        pool.close()
-        steps = BATCH * PERIODS * sim.hand.substeps
-        ratio = bare / ours
+        long_ratio = continuous / many
         benchmark.extra_info.update(
-            ours_steps_per_s=steps / ours, bare_steps_per_s=steps / bare, ratio=ratio
-        )
+            ours_steps_per_s=steps / ours, bare_steps_per_s=steps / bare, ratio=ratio,
+            multi_period_ratio=long_ratio,
+        )  # fmt: skip
         print(
-            f"\nmujoco batched step {steps / ours:,.0f} physics steps/s, bare rollout "
-            f"{steps / bare:,.0f}/s: ratio {ratio:.3f} (floor {FLOOR})"
+            f"\nmujoco step, one period: {steps / ours:,.0f} physics steps/s, bare rollout "
+            f"{steps / bare:,.0f}/s: ratio {ratio:.3f} (floor {FLOOR}); {PERIODS} periods "
+            f"against one continuous rollout: ratio {long_ratio:.3f}"
         )
         benchmark.pedantic(sim.step, args=(states, targets), rounds=3, iterations=1)
         assert ratio >= FLOOR
     finally:
+        pool.close()
         sim.close()

@@ -232,7 +232,7 @@ class PPOTrainer:
         self.loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.learning_rate)
         self.steps = 0
-        self.started = time.time()
+        self.started: float | None = None
         self.wall_offset = 0.0
         self.curve: list[CurveRow] = []
 
@@ -256,11 +256,14 @@ class PPOTrainer:
         self.optimizer.load_state_dict(state["optimizer"])
         self.steps = int(state["steps"])
         self.wall_offset = float(state["wall_time"])
-        self.started = time.time()
+        self.started = None
         self.curve = list(state["curve"])
         self.env.set_total_steps(self.steps)
 
     def wall_time(self) -> float:
+        """Seconds spent training (set-up and pre-training excluded)."""
+        if self.started is None:
+            return self.wall_offset
         return self.wall_offset + time.time() - self.started
 
     # -- training ------------------------------------------------------------------------
@@ -268,6 +271,7 @@ class PPOTrainer:
         remaining = self.total_steps - self.steps
         if remaining <= 0:
             return
+        self.started = time.time()  # the curve's wall time counts training, not set-up
         torch.manual_seed(self.seed + self.steps)
         iterations = math.ceil(remaining / self.frames_per_batch)
         collector = Collector(
