@@ -73,6 +73,17 @@ def demonstrations(context: PretrainContext) -> tuple[np.ndarray, np.ndarray, di
     return observations, labels, source
 
 
+def label_spread(observations: np.ndarray, labels: np.ndarray) -> float:
+    """The lowest MSE any policy can reach on these pairs: a node with several children in
+    the tree is one observation with several labels, and the best a policy can do there is
+    their mean."""
+    groups: dict[bytes, list[np.ndarray]] = {}
+    for observation, label in zip(observations, labels, strict=True):
+        groups.setdefault(observation.tobytes(), []).append(label)
+    spread = sum(float(((np.array(g) - np.mean(g, axis=0)) ** 2).sum()) for g in groups.values())
+    return spread / labels.size
+
+
 class ImitationPretraining(Pretrainer):
     def __init__(self, context: PretrainContext, beta: float = BETA) -> None:
         self.beta = beta
@@ -103,8 +114,10 @@ class ImitationPretraining(Pretrainer):
         critic = self._pretrain_critic(context)
         return {
             "pairs": len(obs),
+            "distinct_observations": len({o.tobytes() for o in observations}),
             "bc_mse_before": before,
             "bc_mse_after": after,
+            "bc_mse_floor": label_spread(observations, labels),
             **critic,
             **source,
         }
