@@ -241,9 +241,9 @@ def cmd_tree(args: argparse.Namespace) -> int:
         }
         summary["history"] = {k: _downsample(v) for k, v in summary["history"].items()}
         if args.hold_sample > 0:
-            summary["hold_shares"] = hold_shares(
-                sim, result.tree, sample=args.hold_sample, speed_limit=args.speed_limit
-            )
+            # The same plain drop test for every tree, so a stricter growth check's effect
+            # on how long states really hold shows.
+            summary["hold_shares"] = hold_shares(sim, result.tree, sample=args.hold_sample)
     finally:
         sim.close()
     if args.json:
