@@ -85,7 +85,7 @@ class EpisodeBatch:
         low, high = task.policy_bounds(hand.joint_ranges, hand.n_fingers)
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32))
         self.critic_size = task.critic_size(hand.n_joints, hand.n_fingers)
-        self.root_quat = sim.readout(sim.initial_state()).object_quat[0]
+        self.root_quat = sim.object_pose(sim.initial_state())[1]
         self.states = np.repeat(sim.initial_state()[None], n, axis=0)
         self.readout = sim.readout(self.states)
         goals = self.task.goal_for(self.root_quat, np.random.default_rng(0), n)

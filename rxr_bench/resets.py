@@ -65,7 +65,7 @@ class StabilityCheck:
     def run(self, sim: Simulator, states: np.ndarray, early_exit: bool = True) -> np.ndarray:
         """(B,) bool: which states pass. ``early_exit`` stops simulating dropped ones."""
         states = sim.check_states(states)
-        targets = sim.readout(states).target
+        targets = sim.controller_targets(states)  # no contact solve needed for the hold
         alive = np.ones(len(states), dtype=bool)
         current = states.copy()
         remaining = self.periods(sim)

@@ -168,6 +168,10 @@ class Simulator(ABC):
         leading shape, without computing contacts (cheap; NaN rows stay NaN)."""
 
     @abstractmethod
+    def controller_targets(self, states: np.ndarray) -> np.ndarray:
+        """The last commanded targets (..., 15) straight from state vectors (cheap)."""
+
+    @abstractmethod
     def fingertips(self, q: np.ndarray) -> np.ndarray:
         """Fingertip sphere centres (5, 3) in the world for joint positions ``q`` (15,), by
         the engine's own forward kinematics."""

@@ -98,6 +98,9 @@ class MujocoSimulator(Simulator):
         start = self._qpos.start + self.hand.n_joints
         return states[..., start : start + 3], states[..., start + 3 : start + 7]
 
+    def controller_targets(self, states: np.ndarray) -> np.ndarray:
+        return states[..., self._target]
+
     def fingertips(self, q: np.ndarray) -> np.ndarray:
         data = self.datas[0]
         data.qpos[: self.hand.n_joints] = q

@@ -415,6 +415,9 @@ class PybulletSimulator(Simulator):
     def object_pose(self, states: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return states[..., POS : POS + 3], states[..., QUAT : QUAT + 4]
 
+    def controller_targets(self, states: np.ndarray) -> np.ndarray:
+        return states[..., TARGET : TARGET + NJ]
+
     def object_inertia(self) -> tuple[float, np.ndarray]:
         p = self.world.p
         rot = np.asarray(p.getMatrixFromQuaternion(self.world.local_inertial[1])).reshape(3, 3)

@@ -143,11 +143,8 @@ class Grower:
         if mode not in self.MODES:
             raise ValueError(f"unknown G-RRT mode {mode!r}; valid: {', '.join(self.MODES)}")
         self.sim, self.params, self.mode = sim, params, mode
-        root = sim.initial_state()
-        root_readout = sim.readout(root)
-        self.space: TreeSpace = SPACES[params.space](
-            sim.hand.joint_ranges, root_readout.object_quat[0]
-        )
+        root_quat = sim.object_pose(sim.initial_state())[1]
+        self.space: TreeSpace = SPACES[params.space](sim.hand.joint_ranges, root_quat)
         self.check = StabilityCheck(params.hold_seconds, params.speed_limit)
         self.lazy_batch = max(1, getattr(sim, "nthread", 1))
 
