@@ -7,7 +7,12 @@ shares a leaderboard cell with the named one.
 Sizes on a 2-core machine (measured): the gait environment steps at ~1,400 env steps/s
 batched (16 copies, MuJoCo, 2 threads); PPO trains at ~370 env steps/s including updates and
 the frequent resets of early training, so ``small`` (250k steps, a 1,500-node tree) takes
-about a quarter of an hour.
+about a quarter of an hour, and ``mini`` (98k steps, the same tree) about six minutes, which
+is what a table of 4 methods x 2 objects x 3 seeds can afford in about an hour per table
+on 2 cores.
+
+Version history: 2 (all budgets) added the evaluation set (``eval_tree_nodes``,
+``eval_episodes`` episodes from its paths instead of repeats of the initial grasp).
 """
 
 from __future__ import annotations
@@ -40,6 +45,10 @@ class Budget:
     critic_steps: int
     """IPT critic pre-training environment steps (paper: 2M)."""
     eval_episodes: int
+    """Episodes of the evaluation set (:mod:`rxr_bench.evalset`)."""
+    eval_tree_nodes: int
+    """Size of the evaluation tree, grown with its own seed, whose paths give the evaluation
+    set: the paper validates on paths of its largest tree."""
     seeds: int
     """Seeds a leaderboard cell needs."""
     gc_anneal_steps: int
@@ -52,22 +61,28 @@ class Budget:
 
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget(
-        name="smoke", version="1", tree_nodes=40, reset_nodes=20, kmax=8,
+        name="smoke", version="2", tree_nodes=40, reset_nodes=20, kmax=8,
         train_steps=3072, num_envs=8, rollout_steps=64, ppo_epochs=2, minibatch=256,
-        bc_epochs=30, critic_steps=1024, eval_episodes=2, seeds=1, gc_anneal_steps=2048,
-        sgs_pool=16,
+        bc_epochs=30, critic_steps=1024, eval_episodes=10, eval_tree_nodes=60, seeds=1,
+        gc_anneal_steps=2048, sgs_pool=16,
+    ),
+    "mini": Budget(
+        name="mini", version="1", tree_nodes=1500, reset_nodes=300, kmax=16,
+        train_steps=98_304, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
+        bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=2000, seeds=3,
+        gc_anneal_steps=80_000, sgs_pool=256,
     ),
     "small": Budget(
-        name="small", version="1", tree_nodes=1500, reset_nodes=300, kmax=16,
+        name="small", version="2", tree_nodes=1500, reset_nodes=300, kmax=16,
         train_steps=250_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
-        bc_epochs=200, critic_steps=32_768, eval_episodes=10, seeds=3,
+        bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=2000, seeds=3,
         gc_anneal_steps=200_000, sgs_pool=256,
     ),
     "paper": Budget(
-        name="paper", version="1", tree_nodes=100_000, reset_nodes=20_000, kmax=16,
+        name="paper", version="2", tree_nodes=100_000, reset_nodes=20_000, kmax=16,
         train_steps=100_000_000, num_envs=1024, rollout_steps=32, ppo_epochs=5,
-        minibatch=32_768, bc_epochs=500, critic_steps=2_000_000, eval_episodes=100, seeds=5,
-        gc_anneal_steps=50_000_000, sgs_pool=20_000,
+        minibatch=32_768, bc_epochs=500, critic_steps=2_000_000, eval_episodes=100,
+        eval_tree_nodes=100_000, seeds=5, gc_anneal_steps=50_000_000, sgs_pool=20_000,
     ),
 }  # fmt: skip
 DEFAULT_BUDGET = "small"

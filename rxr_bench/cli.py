@@ -88,6 +88,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
 def cmd_run(args: argparse.Namespace) -> int:
     from pathlib import Path
 
+    if args.threads < 1:
+        raise UsageError(f"--threads must be at least 1, got {args.threads}")
     from rxr_bench.budgets import get_budget, override
     from rxr_bench.runner import Run, default_run_dir
 
@@ -98,6 +100,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             Path(args.resume),
             progress=not args.no_progress and sys.stderr.isatty(),
             log=not args.no_progress,
+            threads=args.threads,
         )
         run.config()  # a clear error if it is not a run directory
     else:
@@ -136,6 +139,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         directory = Path(args.out) if args.out else default_run_dir(request, budget)
         progress = not args.no_progress and sys.stderr.isatty()
         run = Run.create(resolved, budget, directory, progress=progress, log=not args.no_progress)
+        run.threads = args.threads
     try:
         summary = run.execute()
     except KeyboardInterrupt:
@@ -148,16 +152,27 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(summary, indent=2, default=str))
     else:
-        evaluation = summary["evaluation"]
         print(
             f"{summary['method']} / {summary['task']} / {summary['object']} "
             f"({summary['simulator']}, budget {summary['budget']}, seed {summary['seed']}): "
-            f"{summary['train_steps_done']} steps in {summary['train_seconds']:.0f} s; "
-            f"evaluation mean return {evaluation['mean_return']:.2f}, success rate "
-            f"{evaluation['success_rate']:.2f}, rotation {evaluation['mean_rotation_z']:.2f} rad"
+            f"{summary['train_steps_done']} steps in {summary['train_seconds']:.0f} s"
         )
+        print(format_evaluation(summary["evaluation"]))
         print(f"run directory: {summary['run_dir']}")
     return 0
+
+
+def format_evaluation(evaluation: dict) -> str:
+    """One line per protocol: its metrics, on which evaluation set."""
+    eval_set = evaluation["eval_set"]
+    lines = [
+        f"evaluation on {eval_set['episodes']} states of evaluation set v{eval_set['version']} "
+        f"({eval_set['digest']}):"
+    ]
+    for name, result in evaluation["protocols"].items():
+        metrics = ", ".join(f"{k} {v:.3g}" for k, v in result["metrics"].items())
+        lines.append(f"  {name:<13} {metrics} ({result['episodes']} episodes)")
+    return "\n".join(lines)
 
 
 def cmd_check_sim(args: argparse.Namespace) -> int:
@@ -325,7 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--task", help="task name: gait, g2r, reorient, ...")
     run.add_argument("--object", help="object name: sphere, cube, ..., U")
     run.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
-    run.add_argument("--budget", default="small", help="budget: smoke, small (default), paper")
+    run.add_argument(
+        "--budget", default="small", help="budget: smoke, mini, small (default), paper"
+    )
     run.add_argument(
         "--set",
         action="append",
@@ -340,6 +357,9 @@ def build_parser() -> argparse.ArgumentParser:
         "--dry-run",
         action="store_true",
         help="resolve and validate the components, print the plan, and stop",
+    )
+    run.add_argument(
+        "--threads", type=int, default=2, help="simulator threads (MuJoCo; default: 2)"
     )
     run.add_argument("--no-progress", action="store_true", help="no progress display")
     run.add_argument("--json", action="store_true", help="print the final summary as JSON")
@@ -423,6 +443,9 @@ def build_parser() -> argparse.ArgumentParser:
     resets.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
     resets.add_argument("--json", action="store_true", help="print the statistics as JSON")
     resets.set_defaults(handler=cmd_resets)
+    from rxr_bench.cli_results import add_parsers
+
+    add_parsers(sub)
     return parser
 
 

@@ -10,7 +10,7 @@ method needs one), pre-train when the method says so, train with PPO, evaluate, 
     <run dir>/checkpoint.pt      the latest checkpoint (weights_only-loadable)
     <run dir>/pretraining.json   what pre-training measured (methods with pretraining)
     <run dir>/tree.json          pointer to the cached tree (methods that use one)
-    <run dir>/evaluation.json    the final evaluation
+    <run dir>/evaluation.json    the final evaluation: every protocol on the evaluation set
 
 Every file is written atomically. The checkpoint is written after every PPO iteration and
 holds the learning curve up to it, so a run killed at any moment resumes (``--resume``) from
@@ -23,6 +23,7 @@ import csv
 import inspect
 import io
 import json
+import os
 import platform
 import subprocess
 import sys
@@ -40,12 +41,13 @@ from rxr_bench.budgets import Budget
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.errors import RxrBenchError, UsageError
+from rxr_bench.evalset import build_eval_set
 from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
 from rxr_bench.pretraining import PretrainContext, Pretrainer
+from rxr_bench.protocols import Protocol, evaluate_protocols
 from rxr_bench.resets import ResetSource
 from rxr_bench.resolve import ResolvedRun, RunRequest, resolve_run
-from rxr_bench.simulator import STANDARD_GRAVITY
 from rxr_bench.torch_env import RxrTorchEnv
 
 CURVE_FIELDS = ("steps", "wall_time", "mean_return", "success_rate", "episode_length",
@@ -114,8 +116,12 @@ class RunOutcome:
 class Run:
     """One run directory: creating it, resuming it, and carrying out the stages."""
 
-    def __init__(self, directory: Path, progress: bool = True, log: bool = True) -> None:
+    def __init__(
+        self, directory: Path, progress: bool = True, log: bool = True, threads: int = SIM_THREADS
+    ) -> None:
         self.directory = directory
+        self.threads = threads
+        """MuJoCo rollout threads (results do not depend on it)."""
         self.progress = progress
         """Progress bars (tree growth, training)."""
         self.log = log
@@ -150,6 +156,7 @@ class Run:
             "python": platform.python_version(),
             "torch": torch.__version__,
             "machine": platform.machine(),
+            "cpus": os.cpu_count(),
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
             "command": " ".join(sys.argv),
         }
@@ -176,6 +183,33 @@ class Run:
         writer.writerows(rows)
         write_text(self.directory / "curve.csv", buffer.getvalue())
 
+    def write_evaluation(self, evaluation: dict[str, Any]) -> None:
+        write_json(self.directory / "evaluation.json", evaluation)
+
+    def evaluate_checkpoint(self) -> dict[str, Any]:
+        """Evaluate the run's latest checkpoint (as ``rxr-bench evaluate`` does)."""
+        config = self.config()
+        if not self.checkpoint.exists():
+            raise UsageError(f"{self.directory} has no checkpoint.pt to evaluate")
+        request = RunRequest(**config["request"])
+        budget = Budget(**config["budget"])
+        resolve_run(get_registry(), request).require_built()
+        torch.set_num_threads(1)
+        options = {"nthread": self.threads} if request.simulator == "mujoco" else None
+        sim = build_simulator(get_registry(), request.simulator, request.object, options=options)
+        try:
+            task = load_task(request.task)
+            batch = EpisodeBatch(task, sim, 1, "down", None)
+            net = ActorCritic.create(
+                batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints,
+                PPOConfig(**{**config["ppo"], "hidden": tuple(config["ppo"]["hidden"])}),
+            )  # fmt: skip
+            state = torch.load(self.checkpoint, weights_only=True)
+            net.load_state_dict(state["net"])
+            return evaluate_run(net, task, sim, request, budget, self.progress)
+        finally:
+            sim.close()
+
     # -- the stages ----------------------------------------------------------------------
     def execute(self) -> dict[str, Any]:
         config = self.config()
@@ -199,7 +233,7 @@ class Run:
         request = resolved.request
         torch.manual_seed(request.seed)
         torch.set_num_threads(1)
-        options = {"nthread": SIM_THREADS} if request.simulator == "mujoco" else None
+        options = {"nthread": self.threads} if request.simulator == "mujoco" else None
         sim = build_simulator(get_registry(), request.simulator, request.object, options=options)
         try:
             task = load_task(request.task)
@@ -246,8 +280,8 @@ class Run:
             env.set_total_steps(trainer.steps)  # schedules count PPO steps, not pre-training's
             self._train(trainer, budget)
             self._stage("evaluate")
-            evaluation = evaluate(net, task, sim, budget.eval_episodes, request.seed)
-            write_json(self.directory / "evaluation.json", evaluation)
+            evaluation = evaluate_run(net, task, sim, request, budget, self.progress)
+            self.write_evaluation(evaluation)
         finally:
             sim.close()
         return {
@@ -291,35 +325,43 @@ class Run:
                 bar.close()
 
 
+def load_protocols(task: str) -> list[Protocol]:
+    """Every registered protocol that applies to ``task``, built with its defaults."""
+    protocols = []
+    for entry in get_registry().entries("protocol"):
+        spec = entry.spec
+        if spec.tasks and task not in spec.tasks:
+            continue
+        if not spec.built:
+            continue
+        protocol = spec.load_factory()(**spec.defaults())
+        if not isinstance(protocol, Protocol):
+            raise RxrBenchError(
+                f"protocol '{spec.name}' factory returned {type(protocol).__name__}"
+            )
+        protocols.append(protocol)
+    return protocols
+
+
 @torch.no_grad()
-def evaluate(net: ActorCritic, task, sim, episodes: int, seed: int) -> dict[str, Any]:
-    """Deterministic policy (the squashed mean), ``episodes`` episodes from the object's
-    documented initial grasp (goals of goal tasks drawn from ``seed``), run to their end."""
-    sim.set_gravity(STANDARD_GRAVITY)  # full gravity, whatever a curriculum left it at
-    batch = EpisodeBatch(task, sim, episodes, "down", None)
-    batch.reset(np.arange(episodes), np.random.default_rng(10_000 + seed))
-    returns = np.zeros(episodes)
-    done = np.zeros(episodes, dtype=bool)
-    success = np.zeros(episodes, dtype=bool)
-    rotation = np.zeros(episodes)
-    length = np.zeros(episodes, dtype=int)
-    while not done.all():
-        obs = torch.from_numpy(batch.observe())
-        actions = net.actor.mean_action(obs).numpy().astype(float)
-        reward, info = batch.step(actions)
-        active = ~done
-        returns[active] += reward[active]
-        length[active] += 1
-        success[active] |= info["success"][active]
-        rotation[active] = info["rotation_z"][active]
-        done |= info["terminated"] | info["truncated"]
+def evaluate_run(
+    net: ActorCritic,
+    task,
+    sim,
+    request: RunRequest,
+    budget: Budget,
+    progress: bool = False,
+) -> dict[str, Any]:
+    """Every applicable protocol on the task's evaluation set, with the deterministic policy.
+
+    A function of the weights and the evaluation set alone: the run's seed plays no part."""
+    eval_set = build_eval_set(sim, task, request.object, budget, progress=progress)
+
+    def policy(observations: np.ndarray) -> np.ndarray:
+        return net.actor.mean_action(torch.from_numpy(observations)).numpy()
+
+    protocols = load_protocols(request.task)
     return {
-        "episodes": episodes,
-        "start": "initial grasp",
-        "mean_return": float(returns.mean()),
-        "success_rate": float(success.mean()),
-        "mean_rotation_z": float(rotation.mean()),
-        "median_revolutions": float(np.median(np.trunc(rotation / (2 * np.pi)))),
-        "mean_episode_length": float(length.mean()),
-        "returns": returns.tolist(),
+        "eval_set": eval_set.describe(),
+        "protocols": evaluate_protocols(policy, task, sim, eval_set, protocols),
     }

@@ -58,8 +58,10 @@ def _check_run_dir(directory: Path, budget_steps: int) -> list[dict]:
     state = torch.load(directory / "checkpoint.pt", weights_only=True)
     assert state["steps"] == int(steps[-1])
     evaluation = json.loads((directory / "evaluation.json").read_text())
-    assert evaluation["episodes"] == get_budget("smoke").eval_episodes
-    assert np.isfinite(evaluation["mean_return"])
+    assert evaluation["eval_set"]["episodes"] == get_budget("smoke").eval_episodes
+    returns = evaluation["protocols"]["returns"]
+    assert returns["episodes"] == get_budget("smoke").eval_episodes
+    assert np.isfinite(returns["metrics"]["mean_return"])
     return rows
 
 

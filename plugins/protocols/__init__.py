@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from rxr_bench import hookimpl
-from rxr_bench.specs import ProtocolSpec
+from rxr_bench.specs import Option, ProtocolSpec
 
 
 @hookimpl
@@ -14,14 +14,14 @@ def register_protocols(register: Callable[[ProtocolSpec], None]) -> None:
         ProtocolSpec(
             name="returns",
             description="Mean episode return on the fixed evaluation reset set",
-            factory=None,
+            factory="rxr_bench_plugins.protocols.returns:Returns",
         )
     )
     register(
         ProtocolSpec(
             name="success_rate",
             description="Fraction of evaluation episodes that end in success",
-            factory=None,
+            factory="rxr_bench_plugins.protocols.success_rate:SuccessRate",
             tasks=("g2r", "reorient"),
         )
     )
@@ -29,7 +29,11 @@ def register_protocols(register: Callable[[ProtocolSpec], None]) -> None:
         ProtocolSpec(
             name="revolutions",
             description="Real-hand protocol: median whole revolutions before a drop, mean speed",
-            factory=None,
+            factory="rxr_bench_plugins.protocols.revolutions:Revolutions",
             tasks=("gait",),
+            options=(
+                Option("trials", int, 10, "consecutive trials (paper: 10)"),
+                Option("trial_seconds", float, 60.0, "longest trial, s (ends earlier at a drop)"),
+            ),
         )
     )

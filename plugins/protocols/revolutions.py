@@ -1,0 +1,45 @@
+"""``revolutions``: the paper's real-hand protocol (sec. 6.2), run in simulation.
+
+The policy runs ``trials`` consecutive times (paper: ten); each trial counts the whole object
+revolutions about +z completed before a drop (five revolutions = 1,800 degrees), and the
+protocol reports their median and the mean rotation speed over the trials (rotation before
+the drop divided by the time held). A real trial lasts until the object falls; here a trial
+ends at a drop or after ``trial_seconds``. Trials start from the first ``trials`` states of
+the evaluation set, so they differ as the real hand's placements do.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from rxr_bench.protocols import EpisodePlan, EpisodeRecords, Protocol
+from rxr_bench.task import Task
+
+
+class Revolutions(Protocol):
+    name = "revolutions"
+    version = "1"
+    metrics = ("median_revolutions", "mean_speed", "mean_rotation_z")
+    leaderboard = ("median_revolutions", "mean_speed")
+
+    def __init__(self, trials: int = 10, trial_seconds: float = 60.0) -> None:
+        if trials < 1 or trial_seconds <= 0:
+            raise ValueError("revolutions needs trials >= 1 and trial_seconds > 0")
+        self.trials = trials
+        self.trial_seconds = trial_seconds
+
+    def plan(self, task: Task, control_dt: float) -> EpisodePlan:
+        steps = max(1, round(self.trial_seconds / control_dt))
+        return EpisodePlan(starts=self.trials, horizon=steps)
+
+    def score(self, records: EpisodeRecords) -> dict[str, float]:
+        rotation = records.rotation_z
+        whole = np.floor(np.maximum(rotation, 0.0) / (2 * math.pi))
+        seconds = np.maximum(records.held_steps, 1) * records.control_dt
+        return {
+            "median_revolutions": float(np.median(whole)),
+            "mean_speed": float(np.mean(rotation / seconds)),
+            "mean_rotation_z": float(np.mean(rotation)),
+        }

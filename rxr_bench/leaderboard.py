@@ -1,0 +1,394 @@
+"""Leaderboard tables from run directories.
+
+One table per task, protocol and leaderboard metric: rows are objects (grouped easy, medium,
+hard, with a stratified "all" row for a category of several objects), columns are methods,
+and each cell the interquartile mean over seeds with its 95 % bootstrap interval and the
+number of seeds (:mod:`rxr_bench.stats`). Each row records the simulator and the commits its
+runs came from; each table the budget, suite, evaluation-set and protocol versions.
+
+A table never mixes what is not comparable: runs of different budgets (name or version),
+suite, task, protocol or evaluation-set versions in one table, of different object or
+simulator versions or evaluation sets in one row, of different component versions in one
+column, or two runs of one seed in one cell, are refused with a message naming them. Runs
+that are incomplete, failed or lack an evaluation are listed apart, never averaged in.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from rxr_bench.errors import UsageError
+from rxr_bench.stats import CONFIDENCE, RESAMPLES, bootstrap_ci, iqm
+
+LEADERBOARD_VERSION = "1"
+CATEGORY_ORDER = ("easy", "medium", "hard")
+FORMATS = ("markdown", "csv", "html", "json")
+
+
+@dataclass
+class RunRecord:
+    """What a leaderboard needs of one run directory."""
+
+    directory: str
+    status: str
+    config: dict[str, Any]
+    evaluation: dict[str, Any] | None
+    reason: str = ""
+
+    @property
+    def request(self) -> dict[str, Any]:
+        return self.config["request"]
+
+    def component_version(self, key: str) -> str:
+        component = self.config.get("components", {}).get(key)
+        return f"{component['name']} v{component['version']}" if component else "-"
+
+
+@dataclass
+class Excluded:
+    directory: str
+    status: str
+    reason: str
+
+
+@dataclass
+class Collection:
+    runs: list[RunRecord] = field(default_factory=list)
+    excluded: list[Excluded] = field(default_factory=list)
+
+
+def find_run_dirs(paths: list[Path]) -> list[Path]:
+    """Run directories (holding ``config.json``) at or below each path, sorted."""
+    found: set[Path] = set()
+    for path in paths:
+        if not path.exists():
+            raise UsageError(f"{path} does not exist")
+        if (path / "config.json").is_file():
+            found.add(path)
+        else:
+            found.update(p.parent for p in path.rglob("config.json"))
+    if not found:
+        where = ", ".join(map(str, paths))
+        raise UsageError(f"no run directories (with config.json) under {where}")
+    return sorted(found)
+
+
+def _read_json(path: Path) -> Any:
+    return json.loads(path.read_text())
+
+
+def collect(
+    paths: list[Path], budget: str | None = None, methods: list[str] | None = None
+) -> Collection:
+    """The complete runs under ``paths`` (of ``budget`` and ``methods`` when given), and the
+    others with the reason they are left out."""
+    collection = Collection()
+    for directory in find_run_dirs(paths):
+        name = directory.as_posix()
+        try:
+            config = _read_json(directory / "config.json")
+            status_path = directory / "status.json"
+            status = _read_json(status_path)["status"] if status_path.exists() else "unknown"
+        except (OSError, ValueError, KeyError) as exc:
+            collection.excluded.append(Excluded(name, "unreadable", str(exc)))
+            continue
+        if budget is not None and config["budget"]["name"] != budget:
+            continue
+        if methods is not None and config["request"]["method"] not in methods:
+            continue
+        evaluation_path = directory / "evaluation.json"
+        if status != "complete":
+            collection.excluded.append(Excluded(name, status, "run not complete"))
+            continue
+        if not evaluation_path.exists():
+            collection.excluded.append(Excluded(name, status, "no evaluation.json"))
+            continue
+        evaluation = _read_json(evaluation_path)
+        if "protocols" not in evaluation:
+            collection.excluded.append(
+                Excluded(name, status, "evaluation predates evaluation protocols")
+            )
+            continue
+        collection.runs.append(RunRecord(name, status, config, evaluation))
+    if methods is not None:
+        present = {run.request["method"] for run in collection.runs}
+        absent = [m for m in methods if m not in present]
+        if absent:
+            raise UsageError(f"no complete runs of method {absent[0]!r} under the given RUNS")
+    return collection
+
+
+def _frame(runs: list[RunRecord], categories: dict[str, str]) -> pd.DataFrame:
+    """One row per run, protocol and leaderboard metric."""
+    rows = []
+    for run in runs:
+        request, budget = run.request, run.config["budget"]
+        assert run.evaluation is not None
+        eval_set = run.evaluation["eval_set"]
+        for protocol, result in run.evaluation["protocols"].items():
+            for metric in result["leaderboard"]:
+                rows.append(
+                    {
+                        "run": run.directory,
+                        "task": request["task"],
+                        "protocol": protocol,
+                        "protocol_version": result["version"],
+                        "metric": metric,
+                        "value": float(result["metrics"][metric]),
+                        "object": request["object"],
+                        "category": categories.get(request["object"], "other"),
+                        "simulator": request["simulator"],
+                        "method": request["method"],
+                        "seed": int(request["seed"]),
+                        "budget": budget["name"],
+                        "budget_version": budget["version"],
+                        "suite_version": run.config["suite_version"],
+                        "task_version": run.component_version("task"),
+                        "object_version": run.component_version("object"),
+                        "simulator_version": run.component_version("simulator"),
+                        "method_versions": " / ".join(
+                            run.component_version(k)
+                            for k in ("method", "reset_source", "pretraining")
+                        ),
+                        "eval_set_version": eval_set["version"],
+                        "eval_set": eval_set["digest"],
+                        "commit": str(run.config.get("git_commit", "unknown"))[:12],
+                    }
+                )
+    return pd.DataFrame(rows)
+
+
+def _refuse_mixed(group: pd.DataFrame, columns: tuple[str, ...], where: str) -> None:
+    for column in columns:
+        values = group[column].unique()
+        if len(values) > 1:
+            examples = "; ".join(
+                f"{column} {value} ({group.loc[group[column] == value, 'run'].iloc[0]})"
+                for value in sorted(values)
+            )
+            label = column.replace("_", " ")
+            raise UsageError(
+                f"refusing to mix {label}s in {where}: {examples}; select runs of one "
+                f"(e.g. --budget NAME or fewer RUNS)"
+            )
+
+
+def _cell(values: list[float], seeds: list[int]) -> dict[str, Any]:
+    low, high = bootstrap_ci([values])
+    return {"iqm": iqm(values), "ci_low": low, "ci_high": high, "n": len(values),
+            "seeds": seeds, "values": values}  # fmt: skip
+
+
+def build(collection: Collection, categories: dict[str, str],
+          method_order: list[str]) -> dict[str, Any]:  # fmt: skip
+    """The tables, as plain data (what ``--format json`` prints)."""
+    frame = _frame(collection.runs, categories)
+    tables = []
+    if not frame.empty:
+        frame = frame.sort_values(["task", "protocol", "metric", "run"], kind="stable")
+        for (task, protocol, metric), group in frame.groupby(
+            ["task", "protocol", "metric"], sort=False
+        ):
+            tables.append(_table(task, protocol, metric, group, method_order))
+    return {
+        "leaderboard_version": LEADERBOARD_VERSION,
+        "statistic": "interquartile mean over seeds",
+        "interval": f"{CONFIDENCE:.0%} stratified percentile bootstrap, {RESAMPLES} resamples",
+        "tables": tables,
+        "excluded": [vars(e) for e in collection.excluded],
+    }
+
+
+def category_key(category: str) -> int:
+    return CATEGORY_ORDER.index(category) if category in CATEGORY_ORDER else len(CATEGORY_ORDER)
+
+
+def _table(task: str, protocol: str, metric: str, group: pd.DataFrame,
+           method_order: list[str]) -> dict[str, Any]:  # fmt: skip
+    where = f"one table ({task} / {protocol} / {metric})"
+    _refuse_mixed(group, ("budget", "budget_version", "suite_version", "task_version",
+                          "protocol_version", "eval_set_version"), where)  # fmt: skip
+    rank = {name: i for i, name in enumerate(method_order)}
+    methods = sorted(group["method"].unique(), key=lambda m: (rank.get(m, len(rank)), m))
+    for method, column in group.groupby("method"):
+        _refuse_mixed(column, ("method_versions",), f"one column ({where}, method {method})")
+    rows = []
+    ordered = sorted(
+        {(c, o, s) for c, o, s in zip(group["category"], group["object"], group["simulator"],
+                                       strict=True)},
+        key=lambda k: (category_key(k[0]), k[0], k[1], k[2]),
+    )  # fmt: skip
+    for category, obj, simulator in ordered:
+        row_runs = group[(group["object"] == obj) & (group["simulator"] == simulator)]
+        row_where = f"one row ({where}, {obj} on {simulator})"
+        _refuse_mixed(row_runs, ("object_version", "simulator_version", "eval_set"), row_where)
+        cells = {}
+        for method in methods:
+            cell_runs = row_runs[row_runs["method"] == method].sort_values("seed")
+            if cell_runs.empty:
+                continue
+            seeds = cell_runs["seed"].tolist()
+            if len(set(seeds)) != len(seeds):
+                twice = sorted({s for s in seeds if seeds.count(s) > 1})
+                runs = ", ".join(cell_runs.loc[cell_runs["seed"].isin(twice), "run"])
+                raise UsageError(
+                    f"two runs of seed {twice[0]} in one cell ({row_where}, method {method}): "
+                    f"{runs}; keep one run per seed"
+                )
+            cells[method] = _cell(cell_runs["value"].tolist(), seeds)
+        rows.append({"category": category, "object": obj, "simulator": simulator,
+                     "commits": sorted(row_runs["commit"].unique()), "cells": cells})  # fmt: skip
+    rows.extend(_category_rows(group, rows, methods))
+    rows.sort(key=lambda r: (category_key(r["category"]), r["category"], r["object"] == "all"))
+    first = group.iloc[0]
+    return {
+        "task": task,
+        "protocol": protocol,
+        "protocol_version": first["protocol_version"],
+        "metric": metric,
+        "budget": first["budget"],
+        "budget_version": first["budget_version"],
+        "suite_version": first["suite_version"],
+        "task_version": first["task_version"],
+        "eval_set_version": first["eval_set_version"],
+        "methods": methods,
+        "rows": rows,
+    }
+
+
+def _category_rows(group: pd.DataFrame, rows: list[dict[str, Any]],
+                   methods: list[str]) -> list[dict[str, Any]]:  # fmt: skip
+    """An "all" row for every category and simulator with two or more objects: the IQM of
+    every seed's score of every object, with the stratified interval."""
+    extra = []
+    keys = sorted({(r["category"], r["simulator"]) for r in rows})
+    for category, simulator in keys:
+        members = [r for r in rows if r["category"] == category and r["simulator"] == simulator]
+        if len(members) < 2:
+            continue
+        cells = {}
+        for method in methods:
+            strata = [r["cells"][method]["values"] for r in members if method in r["cells"]]
+            if len(strata) != len(members):
+                continue  # a method missing an object gets no category score
+            pooled = [v for s in strata for v in s]
+            low, high = bootstrap_ci(strata)
+            cells[method] = {"iqm": iqm(pooled), "ci_low": low, "ci_high": high,
+                             "n": len(pooled), "objects": len(strata)}  # fmt: skip
+        commits = sorted({c for r in members for c in r["commits"]})
+        extra.append({"category": category, "object": "all", "simulator": simulator,
+                      "commits": commits, "cells": cells})  # fmt: skip
+    return extra
+
+
+# -- formatting ----------------------------------------------------------------------------
+def _number(value: float) -> str:
+    return "nan" if math.isnan(value) else f"{value:.2f}"
+
+
+def cell_text(cell: dict[str, Any] | None) -> str:
+    if cell is None:
+        return "-"
+    interval = (
+        ""
+        if math.isnan(cell["ci_low"])
+        else f" [{_number(cell['ci_low'])}, {_number(cell['ci_high'])}]"
+    )
+    return f"{_number(cell['iqm'])}{interval} (n={cell['n']})"
+
+
+def _rows_as_text(table: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
+    header = ["category", "object", "simulator", *table["methods"], "commit"]
+    body = []
+    for row in table["rows"]:
+        cells = [cell_text(row["cells"].get(m)) for m in table["methods"]]
+        commits = ", ".join(c[:7] for c in row["commits"])
+        body.append([row["category"], row["object"], row["simulator"], *cells, commits])
+    return header, body
+
+
+def _title(table: dict[str, Any]) -> str:
+    return f"{table['task']} · {table['protocol']} · {table['metric']}"
+
+
+def _subtitle(table: dict[str, Any]) -> str:
+    return (
+        f"budget {table['budget']} v{table['budget_version']} · suite v{table['suite_version']}"
+        f" · task {table['task_version']} · protocol {table['protocol']} "
+        f"v{table['protocol_version']} · evaluation set v{table['eval_set_version']}"
+    )
+
+
+def to_markdown(data: dict[str, Any]) -> str:
+    out = []
+    for table in data["tables"]:
+        header, body = _rows_as_text(table)
+        out.append(f"### {_title(table)}\n")
+        out.append(f"{_subtitle(table)}\n")
+        out.append("| " + " | ".join(header) + " |")
+        out.append("|" + "|".join("---" for _ in header) + "|")
+        out.extend("| " + " | ".join(row) + " |" for row in body)
+        out.append("")
+    if not data["tables"]:
+        out.append("No complete runs with an evaluation.\n")
+    out.append(f"Cells: {data['statistic']}, [{data['interval']}] (n = seeds).\n")
+    if data["excluded"]:
+        out.append("Not included:\n")
+        out.extend(f"- `{e['directory']}`: {e['status']} ({e['reason']})" for e in data["excluded"])
+        out.append("")
+    return "\n".join(out)
+
+
+def to_csv(data: dict[str, Any]) -> str:
+    buffer = io.StringIO()
+    columns = ["task", "protocol", "metric", "budget", "budget_version", "suite_version",
+               "category", "object", "simulator", "method", "iqm", "ci_low", "ci_high", "n",
+               "commits"]  # fmt: skip
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    for table in data["tables"]:
+        for row in table["rows"]:
+            for method, cell in row["cells"].items():
+                writer.writerow({**{k: table[k] for k in columns[:6]},
+                                 "category": row["category"], "object": row["object"],
+                                 "simulator": row["simulator"], "method": method,
+                                 "iqm": repr(cell["iqm"]), "ci_low": repr(cell["ci_low"]),
+                                 "ci_high": repr(cell["ci_high"]), "n": cell["n"],
+                                 "commits": " ".join(row["commits"])})  # fmt: skip
+    return buffer.getvalue()
+
+
+def to_html(data: dict[str, Any]) -> str:
+    parts = ["<!doctype html>", '<meta charset="utf-8">', "<title>rxr-bench leaderboard</title>"]
+    for table in data["tables"]:
+        header, body = _rows_as_text(table)
+        frame = pd.DataFrame(body, columns=header)
+        parts.append(f"<h3>{_title(table)}</h3>\n<p>{_subtitle(table)}</p>")
+        parts.append(frame.to_html(index=False, escape=True))
+    parts.append(f"<p>Cells: {data['statistic']}, [{data['interval']}] (n = seeds).</p>")
+    if data["excluded"]:
+        items = "".join(
+            f"<li><code>{e['directory']}</code>: {e['status']} ({e['reason']})</li>"
+            for e in data["excluded"]
+        )
+        parts.append(f"<p>Not included:</p><ul>{items}</ul>")
+    return "\n".join(parts) + "\n"
+
+
+def to_json(data: dict[str, Any]) -> str:
+    return json.dumps(data, indent=2, sort_keys=False, allow_nan=True) + "\n"
+
+
+def render(data: dict[str, Any], fmt: str) -> str:
+    renderers = {"markdown": to_markdown, "csv": to_csv, "html": to_html, "json": to_json}
+    if fmt not in renderers:
+        raise UsageError(f"unknown format {fmt!r}; valid: {', '.join(FORMATS)}")
+    return renderers[fmt](data)

@@ -1,0 +1,143 @@
+"""Evaluation protocols: how a trained policy is scored, the same way for every method.
+
+A protocol (a plugin, see ``plugins/protocols/``) says which episodes it needs, as an
+:class:`EpisodePlan` over the evaluation set (:mod:`rxr_bench.evalset`), and turns the
+recorded :class:`EpisodeRecords` into named metrics. The harness runs each distinct plan once
+with the deterministic policy (the squashed mean action) at full gravity, so evaluation is a
+function of the checkpoint and the evaluation set alone.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from rxr_bench.envs import EpisodeBatch
+from rxr_bench.evalset import EvalSet
+from rxr_bench.simulator import STANDARD_GRAVITY, Simulator
+from rxr_bench.task import Task
+
+
+@dataclass(frozen=True)
+class EpisodePlan:
+    """Episodes a protocol needs: the first ``starts`` states of the evaluation set (all when
+    None), each run for ``horizon`` control steps (the task's episode length when None) or
+    until it terminates."""
+
+    starts: int | None = None
+    horizon: int | None = None
+
+
+@dataclass
+class EpisodeRecords:
+    """Per-episode outcomes, one entry per start state, in evaluation-set order."""
+
+    returns: np.ndarray
+    success: np.ndarray
+    """Whether the episode reached the task's success condition at some step."""
+    dropped: np.ndarray
+    rotation_z: np.ndarray
+    """Accumulated rotation about z at the last step before a drop (or at the end)."""
+    held_steps: np.ndarray
+    """Control steps before the drop (the whole episode when none)."""
+    length: np.ndarray
+    control_dt: float
+
+    def __len__(self) -> int:
+        return len(self.returns)
+
+
+class Protocol(ABC):
+    """One evaluation protocol. ``metrics`` lists what :meth:`score` returns, the first being
+    the protocol's headline; ``leaderboard`` the metrics that get a leaderboard table."""
+
+    name: ClassVar[str]
+    version: ClassVar[str] = "1"
+    metrics: ClassVar[tuple[str, ...]]
+    leaderboard: ClassVar[tuple[str, ...]]
+
+    @abstractmethod
+    def plan(self, task: Task, control_dt: float) -> EpisodePlan: ...
+
+    @abstractmethod
+    def score(self, records: EpisodeRecords) -> dict[str, float]: ...
+
+
+def run_episodes(policy, task: Task, sim: Simulator, eval_set: EvalSet, plan: EpisodePlan):
+    """Run the deterministic ``policy`` (observations -> actions in [-1, 1], numpy) from the
+    planned evaluation states; returns :class:`EpisodeRecords`."""
+    sim.set_gravity(STANDARD_GRAVITY)  # full gravity, whatever a curriculum left it at
+    count = len(eval_set) if plan.starts is None else min(plan.starts, len(eval_set))
+    horizon = plan.horizon if plan.horizon is not None else task.episode_steps
+    batch = EpisodeBatch(task, sim, count, "down", None)
+    batch.reset(
+        np.arange(count),
+        np.random.default_rng(0),
+        states=eval_set.states[:count],
+        goals=eval_set.goals[:count],
+    )
+    returns = np.zeros(count)
+    done = np.zeros(count, dtype=bool)
+    success = np.zeros(count, dtype=bool)
+    dropped = np.zeros(count, dtype=bool)
+    rotation = np.zeros(count)
+    held = np.zeros(count, dtype=int)
+    length = np.zeros(count, dtype=int)
+    for _ in range(horizon):
+        actions = np.clip(np.asarray(policy(batch.observe()), dtype=float), -1.0, 1.0)
+        reward, info = batch.step(actions)
+        active = ~done
+        returns[active] += reward[active]
+        length[active] += 1
+        success[active] |= info["success"][active]
+        drop_now = active & info["dropped"]
+        dropped |= drop_now
+        keep = active & ~info["dropped"]
+        rotation[keep] = info["rotation_z"][keep]
+        held[keep] += 1
+        done |= info["terminated"]
+        if done.all():
+            break
+    return EpisodeRecords(
+        returns=returns,
+        success=success,
+        dropped=dropped,
+        rotation_z=rotation,
+        held_steps=held,
+        length=length,
+        control_dt=sim.hand.control_dt,
+    )
+
+
+def evaluate_protocols(
+    policy, task: Task, sim: Simulator, eval_set: EvalSet, protocols: list[Protocol]
+) -> dict[str, Any]:
+    """Every protocol's metrics; episodes shared between protocols with the same plan."""
+    cache: dict[EpisodePlan, EpisodeRecords] = {}
+    results: dict[str, Any] = {}
+    for protocol in protocols:
+        plan = protocol.plan(task, sim.hand.control_dt)
+        if plan not in cache:
+            cache[plan] = run_episodes(policy, task, sim, eval_set, plan)
+        records = cache[plan]
+        metrics = protocol.score(records)
+        missing = [m for m in protocol.metrics if m not in metrics]
+        if missing:
+            raise ValueError(f"protocol {protocol.name!r} did not report {missing}")
+        results[protocol.name] = {
+            "version": protocol.version,
+            "episodes": len(records),
+            "horizon": plan.horizon or task.episode_steps,
+            "metrics": {k: float(v) for k, v in metrics.items()},
+            "leaderboard": list(protocol.leaderboard),
+            "per_episode": {
+                "returns": records.returns.tolist(),
+                "rotation_z": records.rotation_z.tolist(),
+                "held_steps": records.held_steps.tolist(),
+                "success": records.success.astype(int).tolist(),
+            },
+        }
+    return results

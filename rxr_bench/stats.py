@@ -1,0 +1,58 @@
+"""Aggregate statistics for leaderboards: the interquartile mean and its bootstrap interval.
+
+Following Agarwal et al. (2021, "Deep RL at the edge of the statistical precipice"): a cell's
+score is the interquartile mean (IQM) over seeds, the mean of the middle 50 % of the scores
+(``scipy.stats.trim_mean`` with 25 % cut from each end), and its uncertainty a percentile
+bootstrap confidence interval. Over several objects the bootstrap is stratified: each
+resample draws seeds with replacement within every object separately, then takes the IQM of
+all drawn scores together (``scipy.stats.bootstrap`` with one sample per object).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+from scipy import stats
+
+CONFIDENCE = 0.95
+RESAMPLES = 2000
+BOOTSTRAP_SEED = 0
+"""Fixed, so a table built twice from the same runs is identical to the last digit."""
+
+
+def iqm(values: Sequence[float] | np.ndarray) -> float:
+    """Interquartile mean: the mean of the middle 50 % (with 3 values, their mean)."""
+    return float(stats.trim_mean(np.asarray(values, dtype=float), 0.25))
+
+
+def _pooled_iqm(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
+    return stats.trim_mean(np.concatenate(samples, axis=axis), 0.25, axis=axis)
+
+
+def bootstrap_ci(
+    strata: Sequence[Sequence[float] | np.ndarray],
+    confidence: float = CONFIDENCE,
+    resamples: int = RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float]:
+    """Stratified percentile-bootstrap interval of the pooled IQM of ``strata`` (one array
+    of seed scores per object). NaN when a stratum has fewer than two scores: one seed says
+    nothing about the spread over seeds."""
+    samples = tuple(np.asarray(s, dtype=float) for s in strata)
+    if not samples or any(len(s) < 2 for s in samples):
+        return (float("nan"), float("nan"))
+    if all(np.all(s == s[0]) for s in samples) and len({float(s[0]) for s in samples}) == 1:
+        value = float(samples[0][0])
+        return (value, value)
+    result = stats.bootstrap(
+        samples,
+        _pooled_iqm,
+        n_resamples=resamples,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=True,
+        rng=np.random.default_rng(seed),
+    )
+    interval = result.confidence_interval
+    return (float(interval.low), float(interval.high))

@@ -1,0 +1,247 @@
+"""Leaderboards from runs with planted metrics: every number checked against a direct
+computation, mixing refused, incomplete runs listed apart, every format well formed."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from scipy import stats
+
+from rxr_bench.cli import main
+from rxr_bench.stats import BOOTSTRAP_SEED, RESAMPLES, bootstrap_ci, iqm
+
+OBJECTS = {"cube": "easy", "sphere": "easy", "U": "hard"}
+
+
+def plant_run(
+    root: Path,
+    method: str,
+    obj: str,
+    seed: int,
+    value: float,
+    *,
+    budget: str = "mini",
+    budget_version: str = "1",
+    suite: str = "0.1",
+    status: str = "complete",
+    eval_digest: str = "e0",
+    commit: str = "abcdef1234567890",
+) -> Path:
+    """A run directory as the runner writes it, with a planted evaluation."""
+    directory = root / f"{method}-{obj}-{budget}-s{seed}"
+    directory.mkdir(parents=True)
+    components = {
+        key: {"name": name, "version": "1"}
+        for key, name in (("method", method), ("task", "gait"), ("object", obj),
+                          ("simulator", "mujoco"), ("reset_source", "x"))
+    }  # fmt: skip
+    config = {
+        "request": {"method": method, "task": "gait", "object": obj, "simulator": "mujoco",
+                    "seed": seed},
+        "budget": {"name": budget, "version": budget_version},
+        "suite_version": suite,
+        "git_commit": commit,
+        "components": components,
+    }  # fmt: skip
+    (directory / "config.json").write_text(json.dumps(config))
+    (directory / "status.json").write_text(json.dumps({"status": status}))
+    evaluation = {
+        "eval_set": {"version": "1", "digest": eval_digest},
+        "protocols": {
+            "returns": {
+                "version": "1",
+                "metrics": {"mean_return": value, "drop_rate": 0.5},
+                "leaderboard": ["mean_return"],
+            },
+            "revolutions": {
+                "version": "1",
+                "metrics": {"median_revolutions": round(value), "mean_speed": value / 10},
+                "leaderboard": ["median_revolutions", "mean_speed"],
+            },
+        },
+    }
+    if status == "complete":
+        (directory / "evaluation.json").write_text(json.dumps(evaluation))
+    return directory
+
+
+def planted(root: Path) -> dict[tuple[str, str], list[float]]:
+    """Five seeds of two methods on three objects; returns the planted mean returns."""
+    rng = np.random.default_rng(7)
+    values = {}
+    for method, offset in (("rxr", 5.0), ("fi", 1.0)):
+        for obj in OBJECTS:
+            scores = (offset + rng.normal(0, 2, size=5)).round(3).tolist()
+            values[(method, obj)] = scores
+            for seed, score in enumerate(scores):
+                plant_run(root, method, obj, seed, score)
+    return values
+
+
+def board(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:
+    code = main(["leaderboard", *args])
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def direct_percentile_bootstrap(strata: list[list[float]], resamples: int = 20_000) -> tuple:
+    """An independent stratified percentile bootstrap of the pooled IQM, in plain numpy."""
+    rng = np.random.default_rng(123)
+    draws = [np.asarray(s)[rng.integers(0, len(s), (resamples, len(s)))] for s in strata]
+    pooled = stats.trim_mean(np.concatenate(draws, axis=1), 0.25, axis=1)
+    return tuple(np.percentile(pooled, [2.5, 97.5]))
+
+
+def test_every_number_matches_a_direct_computation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    values = planted(tmp_path)
+    code, out, _ = board(capsys, str(tmp_path), "--format", "json")
+    assert code == 0
+    assert json.loads(out)["tables"][0]["methods"] == ["fi", "rxr"]  # default: alphabetical
+    code, out, _ = board(capsys, str(tmp_path), "--format", "json", "--methods", "rxr,fi")
+    data = json.loads(out)
+    table = next(t for t in data["tables"] if t["metric"] == "mean_return")
+    assert table["methods"] == ["rxr", "fi"]  # as asked
+    assert [(r["category"], r["object"]) for r in table["rows"]] == [
+        ("easy", "cube"), ("easy", "sphere"), ("easy", "all"), ("hard", "U")
+    ]  # fmt: skip
+    checked = 0
+    for row in table["rows"]:
+        for method, cell in row["cells"].items():
+            if row["object"] == "all":
+                strata = [values[(method, o)] for o in ("cube", "sphere")]
+            else:
+                strata = [values[(method, row["object"])]]
+            pooled = np.concatenate(strata)
+            assert cell["iqm"] == pytest.approx(stats.trim_mean(pooled, 0.25), abs=1e-12)
+            assert cell["n"] == len(pooled)
+            # the interval is scipy's stratified bootstrap with the fixed seed...
+            direct = stats.bootstrap(
+                tuple(np.asarray(s) for s in strata),
+                lambda *s, axis: stats.trim_mean(np.concatenate(s, axis=axis), 0.25, axis=axis),
+                n_resamples=RESAMPLES, method="percentile", vectorized=True,
+                rng=np.random.default_rng(BOOTSTRAP_SEED),
+            ).confidence_interval  # fmt: skip
+            assert (cell["ci_low"], cell["ci_high"]) == (direct.low, direct.high)
+            # ...and agrees with an independent implementation up to resampling noise
+            low, high = direct_percentile_bootstrap(strata)
+            spread = pooled.max() - pooled.min()
+            assert abs(cell["ci_low"] - low) < 0.08 * spread
+            assert abs(cell["ci_high"] - high) < 0.08 * spread
+            assert cell["ci_low"] <= cell["iqm"] <= cell["ci_high"]
+            checked += 1
+    assert checked == 8
+    # the markdown shows the same numbers, two decimals
+    code, markdown, _ = board(capsys, str(tmp_path))
+    cube = table["rows"][0]["cells"]["rxr"]
+    expected = f"{cube['iqm']:.2f} [{cube['ci_low']:.2f}, {cube['ci_high']:.2f}] (n=5)"
+    assert expected in markdown
+
+
+def test_iqm_and_interval_on_known_values() -> None:
+    assert iqm([1, 2, 3, 4, 100, 6, 7, 8]) == pytest.approx(np.mean([3, 4, 6, 7]))
+    assert iqm([1.0, 2.0, 9.0]) == pytest.approx(4.0)  # three seeds: nothing trimmed
+    assert bootstrap_ci([[2.0, 2.0, 2.0]]) == (2.0, 2.0)
+    assert all(np.isnan(bootstrap_ci([[1.0]])))  # one seed: no interval
+
+
+def test_markdown_is_well_formed(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    planted(tmp_path)
+    code, out, _ = board(capsys, str(tmp_path))
+    assert code == 0
+    tables = [block for block in out.split("### ")[1:]]
+    assert len(tables) == 3  # returns/mean_return, revolutions/median_revolutions, mean_speed
+    for block in tables:
+        lines = [line for line in block.splitlines() if line.startswith("|")]
+        widths = {line.count("|") for line in lines}
+        assert len(widths) == 1, block
+        assert set(lines[1].strip("|").split("|")) == {"---"}
+        assert len(lines) == 2 + 4
+
+
+def test_csv_html_and_json_formats(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    planted(tmp_path)
+    _, out, _ = board(capsys, str(tmp_path), "--format", "csv")
+    rows = list(csv.DictReader(io.StringIO(out)))
+    assert len(rows) == 3 * 4 * 2  # tables x rows x methods
+    assert {r["method"] for r in rows} == {"rxr", "fi"}
+    _, out, _ = board(capsys, str(tmp_path), "--format", "html")
+    assert out.count("<table") == 3 and "cube" in out
+    out_file = tmp_path / "board.json"
+    code, _, err = board(capsys, str(tmp_path), "--format", "json", "--out", str(out_file))
+    assert code == 0 and "wrote" in err
+    assert json.loads(out_file.read_text())["leaderboard_version"] == "1"
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"budget": "smoke"}, "refusing to mix budgets"),
+        ({"budget_version": "2"}, "refusing to mix budget versions"),
+        ({"suite": "0.2"}, "refusing to mix suite versions"),
+        ({"eval_digest": "other"}, "refusing to mix eval sets"),
+    ],
+)
+def test_mixing_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], change: dict, message: str
+) -> None:
+    planted(tmp_path / "a")
+    odd = plant_run(tmp_path / "b", "rxr", "cube", 9, 1.0, **change)
+    code, out, err = board(capsys, str(tmp_path))
+    assert code == 2 and out == ""
+    assert message in err and str(odd) in err
+    assert len(err.strip().splitlines()) == 1
+
+
+def test_budget_filter_separates_what_would_mix(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    planted(tmp_path)
+    plant_run(tmp_path, "rxr", "cube", 9, 1.0, budget="smoke")
+    code, out, _ = board(capsys, str(tmp_path), "--budget", "mini")
+    assert code == 0 and "budget mini v1" in out and "(n=5)" in out
+
+
+def test_a_seed_twice_in_a_cell_is_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    planted(tmp_path / "a")
+    plant_run(tmp_path / "b", "rxr", "cube", 0, 3.0)
+    code, _, err = board(capsys, str(tmp_path))
+    assert code == 2 and "two runs of seed 0" in err
+
+
+def test_incomplete_and_failed_runs_are_listed_apart(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    values = planted(tmp_path)
+    running = plant_run(tmp_path, "rxr", "cube", 7, 1e6, status="running")
+    failed = plant_run(tmp_path, "fi", "U", 8, -1e6, status="failed")
+    _, out, _ = board(capsys, str(tmp_path), "--format", "json")
+    data = json.loads(out)
+    excluded = {e["directory"]: e["status"] for e in data["excluded"]}
+    assert excluded == {running.as_posix(): "running", failed.as_posix(): "failed"}
+    cube = data["tables"][0]["rows"][0]["cells"]["rxr"]
+    assert cube["n"] == 5 and cube["iqm"] == pytest.approx(iqm(values[("rxr", "cube")]))
+    _, markdown, _ = board(capsys, str(tmp_path))
+    assert "Not included:" in markdown and f"`{running.as_posix()}`: running" in markdown
+
+
+def test_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = board(capsys, str(tmp_path / "missing"))
+    assert code == 2 and "does not exist" in err
+    (tmp_path / "empty").mkdir()
+    code, _, err = board(capsys, str(tmp_path / "empty"))
+    assert code == 2 and "no run directories" in err
+    planted(tmp_path / "runs")
+    code, _, err = board(capsys, str(tmp_path / "runs"), "--methods", "rxr,sgs")
+    assert code == 2 and "no complete runs of method 'sgs'" in err
+    with pytest.raises(SystemExit) as exit_info:
+        main(["leaderboard", str(tmp_path), "--format", "xml"])
+    assert exit_info.value.code == 2
