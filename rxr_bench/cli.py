@@ -102,6 +102,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             log=not args.no_progress,
             threads=args.threads,
         )
+        run.record = Path(args.record) if args.record else None
         run.config()  # a clear error if it is not a run directory
     else:
         missing = [f"--{n}" for n in ("method", "task", "object") if not getattr(args, n)]
@@ -138,8 +139,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         resolved.require_built()
         directory = Path(args.out) if args.out else default_run_dir(request, budget)
         progress = not args.no_progress and sys.stderr.isatty()
+        if args.record and not args.record.endswith(".mcap"):
+            raise UsageError(f"--record needs a .mcap file name, got {args.record}")
         run = Run.create(resolved, budget, directory, progress=progress, log=not args.no_progress)
         run.threads = args.threads
+        run.record = Path(args.record) if args.record else None
     try:
         summary = run.execute()
     except KeyboardInterrupt:
@@ -230,6 +234,8 @@ def cmd_tree(args: argparse.Namespace) -> int:
     registry.get("task", args.task)
     if args.nodes < 1 or args.kmax < 1 or args.alpha <= 0:
         raise UsageError("--nodes and --kmax must be at least 1 and --alpha positive")
+    if args.record and not args.record.endswith(".mcap"):
+        raise UsageError(f"--record needs a .mcap file name, got {args.record}")
     sim = build_simulator(registry, args.simulator, args.object)
     params = TreeParams(
         space=space_for_task(args.task),
@@ -255,6 +261,19 @@ def cmd_tree(args: argparse.Namespace) -> int:
             **result.stats,
         }
         summary["history"] = {k: _downsample(v) for k, v in summary["history"].items()}
+        if args.record:
+            from rxr_bench.recording import Recorder
+
+            with Recorder(
+                Path(args.record),
+                {
+                    "object": args.object,
+                    "task": args.task,
+                    "simulator": args.simulator,
+                    "tree": {"key": result.key, "params": params.as_dict()},
+                },
+            ) as rec:
+                rec.record_tree(result.tree)
         if args.hold_sample > 0:
             # The same plain drop test for every tree, so a stricter growth check's effect
             # on how long states really hold shows.
@@ -361,6 +380,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--threads", type=int, default=2, help="simulator threads (MuJoCo; default: 2)"
     )
+    run.add_argument("--record", metavar="FILE.mcap", help="record the evaluation episodes")
     run.add_argument("--no-progress", action="store_true", help="no progress display")
     run.add_argument("--json", action="store_true", help="print the final summary as JSON")
     run.set_defaults(handler=cmd_run)
@@ -423,6 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     tree.add_argument(
         "--cache", help="cache folder (default: $RXR_BENCH_CACHE or ~/.cache/rxr-bench)"
     )
+    tree.add_argument("--record", metavar="FILE.mcap", help="draw the tree's growth to MCAP")
     tree.add_argument("--no-progress", action="store_true", help="no progress bar")
     tree.add_argument("--json", action="store_true", help="print the statistics as JSON")
     tree.set_defaults(handler=cmd_tree)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from rxr_bench.atomic import write_text
+from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
 
 
@@ -37,8 +38,10 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from rxr_bench.runner import Run
 
+    if args.record and not args.record.endswith(".mcap"):
+        raise UsageError(f"--record needs a .mcap file name, got {args.record}")
     run = Run(Path(args.run), progress=False, log=False)
-    evaluation = run.evaluate_checkpoint()
+    evaluation = run.evaluate_checkpoint(Path(args.record) if args.record else None)
     if args.write:
         run.write_evaluation(evaluation)
     if args.json:
@@ -56,13 +59,58 @@ def cmd_plot(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if args.what == "curves":
         written = plots.learning_curves(
-            [Path(p) for p in args.paths], out, _categories(), _method_order(),
-            metric=args.metric, formats=args.formats,
-        )  # fmt: skip
+            [Path(p) for p in args.paths],
+            out,
+            _categories(),
+            _method_order(),
+            metric=args.metric,
+            formats=args.formats,
+        )
     else:
         written = plots.tree_growth([Path(p) for p in args.paths], out, formats=args.formats)
     for path in written:
         print(path)
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from rxr_bench.recording import read_recording
+    from rxr_bench.replay import resimulate, summary
+
+    recording = read_recording(Path(args.file))
+    report = summary(recording)
+    if args.resimulate is not None:
+        report["resimulation"] = resimulate(recording, args.resimulate)
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(
+            f"{args.file}: {'complete' if report['complete'] else 'cut off (complete chunks read)'}"
+        )
+        for key in ("task", "object", "simulator", "method", "budget"):
+            if key in report["metadata"]:
+                print(f"  {key:<10} {report['metadata'][key]}")
+        print("  topics")
+        for topic, count in report["topics"].items():
+            print(f"    {topic:<10} {count} messages")
+        print(f"  episodes   {len(report['episodes'])}")
+        for episode in report["episodes"]:
+            outcome = ", ".join(
+                f"{k} {v:.3g}" if isinstance(v, float) else f"{k} {v}"
+                for k, v in episode.items()
+                if k not in ("episode", "label", "complete")
+            )
+            print(f"    {episode['episode']:>3} {episode['label']}: {outcome}")
+        if "resimulation" in report:
+            r = report["resimulation"]
+            verdict = "reproduces" if r["reproduces"] else "DIFFERS"
+            print(
+                f"  resimulated episode {r['episode']} on {r['simulator']}: {r['steps']} steps, "
+                f"max object position error {r['max_position_error']:.3g} m, quaternion "
+                f"{r['max_quaternion_error']:.3g}: {verdict} (tolerance {r['tolerance']:g})"
+            )
+    if "resimulation" in report and not report["resimulation"]["reproduces"]:
+        return 1
     return 0
 
 
@@ -86,15 +134,19 @@ def add_parsers(sub) -> None:
         "budgets or versions are never put in one table; incomplete runs are listed apart.",
     )
     board.add_argument(
-        "runs", nargs="*", default=["runs"], metavar="RUNS",
+        "runs",
+        nargs="*",
+        default=["runs"],
+        metavar="RUNS",
         help="run directories or folders holding them (default: runs)",
-    )  # fmt: skip
+    )
     board.add_argument("--format", default="markdown", choices=FORMATS, help="output format")
     board.add_argument("--budget", help="only runs of this budget")
     board.add_argument(
-        "--methods", help="only these methods, as columns in this order (comma-separated; "
+        "--methods",
+        help="only these methods, as columns in this order (comma-separated; "
         "default: every method, alphabetically)",
-    )  # fmt: skip
+    )
     board.add_argument("--out", help="write to this file (atomically) instead of stdout")
     board.set_defaults(handler=cmd_leaderboard)
 
@@ -107,8 +159,22 @@ def add_parsers(sub) -> None:
     )
     evaluate.add_argument("run", metavar="RUN", help="run directory")
     evaluate.add_argument("--write", action="store_true", help="rewrite its evaluation.json")
+    evaluate.add_argument("--record", metavar="FILE.mcap", help="record the episodes to MCAP")
     evaluate.add_argument("--json", action="store_true", help="print the evaluation as JSON")
     evaluate.set_defaults(handler=cmd_evaluate)
+
+    replay = sub.add_parser(
+        "replay",
+        help="summarise an MCAP recording, or re-simulate one of its episodes",
+        description="Print what an MCAP recording holds (topics, message counts, episodes and "
+        "their outcomes, the run's metadata). With --resimulate N, run episode N again from its "
+        "recorded initial state and actions and compare the object trajectory (exit 1 if it "
+        "differs by more than 1e-9).",
+    )
+    replay.add_argument("file", metavar="FILE.mcap", help="recording")
+    replay.add_argument("--resimulate", type=int, metavar="N", help="episode to re-simulate")
+    replay.add_argument("--json", action="store_true", help="print the summary as JSON")
+    replay.set_defaults(handler=cmd_replay)
 
     plot = sub.add_parser(
         "plot",
@@ -122,9 +188,10 @@ def add_parsers(sub) -> None:
     plot.add_argument("paths", nargs="+", metavar="PATH", help="runs, or trees for 'tree'")
     plot.add_argument("--out", required=True, help="output folder")
     plot.add_argument(
-        "--metric", default="mean_return",
+        "--metric",
+        default="mean_return",
         help="curve column for 'curves': mean_return (default), success_rate, ...",
-    )  # fmt: skip
+    )
     plot.add_argument(
         "--formats", type=_formats, default=("png", "svg"), help="png,svg (default both)"
     )

@@ -151,6 +151,25 @@ def fingertip_positions(q: np.ndarray, hand: HandSpec = HAND) -> np.ndarray:
     return tips
 
 
+def link_frames(q: np.ndarray, hand: HandSpec = HAND) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    """Analytic frames of every finger link, for drawing: ``(name, position, rotation)``
+    with names ``f<i>_proximal`` (at the finger base), ``f<i>_distal`` (at the elbow) and
+    ``f<i>_tip`` (the fingertip centre), world frame (the palm is the world origin)."""
+    q = np.asarray(q, dtype=float).reshape(hand.n_fingers, 3)
+    down = np.array([0.0, 0.0, -1.0])
+    frames = []
+    for i, (roll, flex1, flex2) in enumerate(q):
+        frame = _rot_z(hand.finger_angle(i))
+        base = frame @ np.array([hand.base_radius, 0.0, 0.0])
+        r1 = frame @ _rot_x(roll) @ _rot_y(flex1)
+        elbow = base + r1 @ (down * (hand.knuckle.length + hand.proximal.length))
+        r2 = r1 @ _rot_y(flex2)
+        frames.append((f"f{i}_proximal", base, r1))
+        frames.append((f"f{i}_distal", elbow, r2))
+        frames.append((f"f{i}_tip", elbow + r2 @ (down * hand.distal.length), r2))
+    return frames
+
+
 def finger_ik(radius: float, depth: float, hand: HandSpec = HAND) -> tuple[float, float]:
     """Flexion angles placing a fingertip centre at ``radius`` from the z axis (in its own
     finger plane, roll = 0) and ``depth`` below the palm. Elbow-out solution; raises

@@ -200,10 +200,32 @@ def build(collection: Collection, categories: dict[str, str],
             tables.append(_table(task, protocol, metric, group, method_order))
     return {
         "leaderboard_version": LEADERBOARD_VERSION,
+        "provenance": provenance(collection.runs),
         "statistic": "interquartile mean over seeds",
         "interval": f"{CONFIDENCE:.0%} stratified percentile bootstrap, {RESAMPLES} resamples",
         "tables": tables,
         "excluded": [vars(e) for e in collection.excluded],
+    }
+
+
+def provenance(runs: list[RunRecord]) -> dict[str, Any]:
+    """Where and when the runs were made, from their own configs."""
+
+    def values(key: str) -> list[str]:
+        return sorted({str(run.config.get(key, "unknown")) for run in runs})
+
+    created = values("created")
+    machines = sorted(
+        {f"{r.config.get('machine', 'unknown')}, {r.config.get('cpus', '?')} CPUs" for r in runs}
+    )
+    return {
+        "runs": len(runs),
+        "created_first": created[0] if created else None,
+        "created_last": created[-1] if created else None,
+        "machines": machines,
+        "python": values("python"),
+        "torch": values("torch"),
+        "commits": values("git_commit"),
     }
 
 
@@ -340,6 +362,14 @@ def to_markdown(data: dict[str, Any]) -> str:
     if not data["tables"]:
         out.append("No complete runs with an evaluation.\n")
     out.append(f"Cells: {data['statistic']}, [{data['interval']}] (n = seeds).\n")
+    made = data["provenance"]
+    if made["runs"]:
+        out.append(
+            f"From {made['runs']} complete runs created {made['created_first']} to "
+            f"{made['created_last']} on {'; '.join(made['machines'])}; Python "
+            f"{', '.join(made['python'])}, torch {', '.join(made['torch'])}; commits "
+            f"{', '.join(c[:12] for c in made['commits'])}.\n"
+        )
     if data["excluded"]:
         out.append("Not included:\n")
         out.extend(f"- `{e['directory']}`: {e['status']} ({e['reason']})" for e in data["excluded"])

@@ -36,6 +36,7 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     plt.rcParams["svg.hashsalt"] = "rxr-bench"  # stable SVG ids
+    plt.rcParams["svg.fonttype"] = "none"  # text stays text in SVG
     return plt
 
 

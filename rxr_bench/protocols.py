@@ -17,6 +17,7 @@ import numpy as np
 
 from rxr_bench.envs import EpisodeBatch
 from rxr_bench.evalset import EvalSet
+from rxr_bench.recording import Recorder
 from rxr_bench.simulator import STANDARD_GRAVITY, Simulator
 from rxr_bench.task import Task
 
@@ -66,9 +67,18 @@ class Protocol(ABC):
     def score(self, records: EpisodeRecords) -> dict[str, float]: ...
 
 
-def run_episodes(policy, task: Task, sim: Simulator, eval_set: EvalSet, plan: EpisodePlan):
+def run_episodes(
+    policy,
+    task: Task,
+    sim: Simulator,
+    eval_set: EvalSet,
+    plan: EpisodePlan,
+    recorder: Recorder | None = None,
+    label: str = "",
+) -> EpisodeRecords:
     """Run the deterministic ``policy`` (observations -> actions in [-1, 1], numpy) from the
-    planned evaluation states; returns :class:`EpisodeRecords`."""
+    planned evaluation states; returns :class:`EpisodeRecords`. With a ``recorder``, every
+    episode is recorded to MCAP under ``label``."""
     sim.set_gravity(STANDARD_GRAVITY)  # full gravity, whatever a curriculum left it at
     count = len(eval_set) if plan.starts is None else min(plan.starts, len(eval_set))
     horizon = plan.horizon if plan.horizon is not None else task.episode_steps
@@ -79,6 +89,8 @@ def run_episodes(policy, task: Task, sim: Simulator, eval_set: EvalSet, plan: Ep
         states=eval_set.states[:count],
         goals=eval_set.goals[:count],
     )
+    if recorder is not None:
+        recorder.begin(label, eval_set.states[:count], eval_set.goals[:count], batch.readout)
     returns = np.zeros(count)
     done = np.zeros(count, dtype=bool)
     success = np.zeros(count, dtype=bool)
@@ -99,9 +111,11 @@ def run_episodes(policy, task: Task, sim: Simulator, eval_set: EvalSet, plan: Ep
         rotation[keep] = info["rotation_z"][keep]
         held[keep] += 1
         done |= info["terminated"]
+        if recorder is not None:
+            recorder.step(batch.readout, actions, active, active & info["terminated"])
         if done.all():
             break
-    return EpisodeRecords(
+    records = EpisodeRecords(
         returns=returns,
         success=success,
         dropped=dropped,
@@ -110,18 +124,42 @@ def run_episodes(policy, task: Task, sim: Simulator, eval_set: EvalSet, plan: Ep
         length=length,
         control_dt=sim.hand.control_dt,
     )
+    if recorder is not None:
+        outcomes = [
+            {
+                "return": float(returns[i]),
+                "dropped": bool(dropped[i]),
+                "success": bool(success[i]),
+                "rotation_z": float(rotation[i]),
+                "held_steps": int(held[i]),
+            }
+            for i in range(count)
+        ]
+        recorder.end(outcomes, sim.hand.control_dt)
+    return records
 
 
 def evaluate_protocols(
-    policy, task: Task, sim: Simulator, eval_set: EvalSet, protocols: list[Protocol]
+    policy,
+    task: Task,
+    sim: Simulator,
+    eval_set: EvalSet,
+    protocols: list[Protocol],
+    recorder: Recorder | None = None,
 ) -> dict[str, Any]:
-    """Every protocol's metrics; episodes shared between protocols with the same plan."""
+    """Every protocol's metrics; episodes shared between protocols with the same plan (and
+    recorded once, labelled with the protocols that use them)."""
+    plans = {p.name: p.plan(task, sim.hand.control_dt) for p in protocols}
+    users: dict[EpisodePlan, list[str]] = {}
+    for name, plan in plans.items():
+        users.setdefault(plan, []).append(name)
     cache: dict[EpisodePlan, EpisodeRecords] = {}
     results: dict[str, Any] = {}
     for protocol in protocols:
-        plan = protocol.plan(task, sim.hand.control_dt)
+        plan = plans[protocol.name]
         if plan not in cache:
-            cache[plan] = run_episodes(policy, task, sim, eval_set, plan)
+            label = "+".join(users[plan])
+            cache[plan] = run_episodes(policy, task, sim, eval_set, plan, recorder, label)
         records = cache[plan]
         metrics = protocol.score(records)
         missing = [m for m in protocol.metrics if m not in metrics]

@@ -46,12 +46,20 @@ from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.protocols import Protocol, evaluate_protocols
+from rxr_bench.recording import Recorder
 from rxr_bench.resets import ResetSource
 from rxr_bench.resolve import ResolvedRun, RunRequest, resolve_run
 from rxr_bench.torch_env import RxrTorchEnv
 
-CURVE_FIELDS = ("steps", "wall_time", "mean_return", "success_rate", "episode_length",
-                "mean_rotation_z", "episodes")  # fmt: skip
+CURVE_FIELDS = (
+    "steps",
+    "wall_time",
+    "mean_return",
+    "success_rate",
+    "episode_length",
+    "mean_rotation_z",
+    "episodes",
+)
 SIM_THREADS = 2
 
 
@@ -70,8 +78,10 @@ def git_commit() -> str:
         ).stdout.strip()
         dirty = subprocess.run(
             ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True, text=True, check=True,
-        ).stdout.strip()  # fmt: skip
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
     return commit + ("+dirty" if dirty else "")
@@ -122,6 +132,8 @@ class Run:
         self.directory = directory
         self.threads = threads
         """MuJoCo rollout threads (results do not depend on it)."""
+        self.record: Path | None = None
+        """MCAP file to record the evaluation episodes to."""
         self.progress = progress
         """Progress bars (tree growth, training)."""
         self.log = log
@@ -186,8 +198,9 @@ class Run:
     def write_evaluation(self, evaluation: dict[str, Any]) -> None:
         write_json(self.directory / "evaluation.json", evaluation)
 
-    def evaluate_checkpoint(self) -> dict[str, Any]:
-        """Evaluate the run's latest checkpoint (as ``rxr-bench evaluate`` does)."""
+    def evaluate_checkpoint(self, record: Path | None = None) -> dict[str, Any]:
+        """Evaluate the run's latest checkpoint (as ``rxr-bench evaluate`` does), recording
+        the episodes to ``record`` (MCAP) when given."""
         config = self.config()
         if not self.checkpoint.exists():
             raise UsageError(f"{self.directory} has no checkpoint.pt to evaluate")
@@ -201,12 +214,14 @@ class Run:
             task = load_task(request.task)
             batch = EpisodeBatch(task, sim, 1, "down", None)
             net = ActorCritic.create(
-                batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints,
+                batch.observation_space.shape[0],
+                batch.critic_size,
+                sim.hand.n_joints,
                 PPOConfig(**{**config["ppo"], "hidden": tuple(config["ppo"]["hidden"])}),
-            )  # fmt: skip
+            )
             state = torch.load(self.checkpoint, weights_only=True)
             net.load_state_dict(state["net"])
-            return evaluate_run(net, task, sim, request, budget, self.progress)
+            return evaluate_run(net, task, sim, request, budget, self.progress, record, config)
         finally:
             sim.close()
 
@@ -245,9 +260,14 @@ class Run:
                 tree = source.result
                 write_json(
                     self.directory / "tree.json",
-                    {"key": tree.key, "path": str(tree.path), "nodes": len(tree.tree),
-                     "reset_states": len(source.states()), "options": source_options},
-                )  # fmt: skip
+                    {
+                        "key": tree.key,
+                        "path": str(tree.path),
+                        "nodes": len(tree.tree),
+                        "reset_states": len(source.states()),
+                        "options": source_options,
+                    },
+                )
             batch = EpisodeBatch(task, sim, budget.num_envs, "down", source)
             env = RxrTorchEnv(batch, source, seed=request.seed)
             config = PPOConfig()
@@ -255,9 +275,16 @@ class Run:
                 batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints, config
             )
             trainer = PPOTrainer(
-                env, net, config, budget.train_steps, budget.rollout_steps, budget.ppo_epochs,
-                budget.minibatch, request.seed, self.checkpoint,
-            )  # fmt: skip
+                env,
+                net,
+                config,
+                budget.train_steps,
+                budget.rollout_steps,
+                budget.ppo_epochs,
+                budget.minibatch,
+                request.seed,
+                self.checkpoint,
+            )
             if self.checkpoint.exists():
                 trainer.load()
             elif resolved.pretraining is not None:
@@ -280,7 +307,9 @@ class Run:
             env.set_total_steps(trainer.steps)  # schedules count PPO steps, not pre-training's
             self._train(trainer, budget)
             self._stage("evaluate")
-            evaluation = evaluate_run(net, task, sim, request, budget, self.progress)
+            evaluation = evaluate_run(
+                net, task, sim, request, budget, self.progress, self.record, self.config()
+            )
             self.write_evaluation(evaluation)
         finally:
             sim.close()
@@ -307,8 +336,13 @@ class Run:
         if self.progress:
             from tqdm import tqdm
 
-            bar = tqdm(total=budget.train_steps, initial=trainer.steps, desc="train",
-                       unit="step", leave=False)  # fmt: skip
+            bar = tqdm(
+                total=budget.train_steps,
+                initial=trainer.steps,
+                desc="train",
+                unit="step",
+                leave=False,
+            )
 
         def on_iteration(t: PPOTrainer, row: dict[str, float]) -> None:
             self.write_curve(t.curve)
@@ -351,6 +385,8 @@ def evaluate_run(
     request: RunRequest,
     budget: Budget,
     progress: bool = False,
+    record: Path | None = None,
+    metadata: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
     """Every applicable protocol on the task's evaluation set, with the deterministic policy.
 
@@ -361,7 +397,24 @@ def evaluate_run(
         return net.actor.mean_action(torch.from_numpy(observations)).numpy()
 
     protocols = load_protocols(request.task)
-    return {
-        "eval_set": eval_set.describe(),
-        "protocols": evaluate_protocols(policy, task, sim, eval_set, protocols),
-    }
+    recorder = None
+    if record is not None:
+        recorder = Recorder(
+            record,
+            {
+                "task": request.task,
+                "object": request.object,
+                "simulator": request.simulator,
+                "method": request.method,
+                "seed": str(request.seed),
+                "budget": budget.name,
+                "eval_set": eval_set.describe(),
+                "config": metadata or {},
+            },
+        )
+    try:
+        results = evaluate_protocols(policy, task, sim, eval_set, protocols, recorder)
+    finally:
+        if recorder is not None:
+            recorder.close()
+    return {"eval_set": eval_set.describe(), "protocols": results}

@@ -33,6 +33,12 @@ def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return tmp_path_factory.mktemp("cache")
 
 
+@pytest.fixture(scope="module")
+def smoke_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The smoke runs of every method, kept for the leaderboard test that follows them."""
+    return tmp_path_factory.mktemp("smoke-runs")
+
+
 @pytest.fixture
 def shared_cache(cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
@@ -67,9 +73,9 @@ def _check_run_dir(directory: Path, budget_steps: int) -> list[dict]:
 
 @pytest.mark.parametrize("method", METHODS)
 def test_every_method_completes_the_smoke_budget_on_mujoco(
-    method: str, shared_cache: Path, tmp_path: Path
+    method: str, shared_cache: Path, smoke_runs: Path
 ) -> None:
-    run, summary = _run(method, tmp_path / method)
+    run, summary = _run(method, smoke_runs / method)
     assert summary["train_steps_done"] >= get_budget("smoke").train_steps
     _check_run_dir(run.directory, get_budget("smoke").train_steps)
     uses_tree = method in ("rxr", "rxr_ipt")
@@ -78,6 +84,33 @@ def test_every_method_completes_the_smoke_budget_on_mujoco(
         figures = json.loads((run.directory / "pretraining.json").read_text())
         assert figures["bc_mse_after"] < figures["bc_mse_before"]
         assert Path(figures["tree_path"]).exists()
+
+
+def test_leaderboard_over_the_smoke_runs(
+    shared_cache: Path, smoke_runs: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rxr_bench.cli import main
+
+    if not any(smoke_runs.iterdir()):  # selected alone: make one run to tabulate
+        _run("fi", smoke_runs / "fi")
+    methods = sorted(p.name for p in smoke_runs.iterdir())
+    capsys.readouterr()
+    assert main(["leaderboard", str(smoke_runs)]) == 0
+    markdown = capsys.readouterr().out
+    blocks = markdown.split("### ")[1:]
+    assert [b.splitlines()[0] for b in blocks] == [
+        "gait · returns · mean_return",
+        "gait · revolutions · mean_speed",
+        "gait · revolutions · median_revolutions",
+    ]
+    for block in blocks:
+        assert "budget smoke v2" in block
+        lines = [line for line in block.splitlines() if line.startswith("|")]
+        assert lines[0] == "| " + " | ".join(["category", "object", "simulator", *methods,
+                                               "commit"]) + " |"  # fmt: skip
+        assert len(lines) == 3 and lines[2].startswith("| easy | cube | mujoco | ")
+        assert lines[2].count("(n=1)") == len(methods)  # one seed: no interval
+    assert "Not included" not in markdown
 
 
 def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(shared_cache: Path, tmp_path: Path) -> None:

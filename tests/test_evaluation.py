@@ -1,0 +1,151 @@
+"""Evaluation protocols and evaluation sets, on real MuJoCo: scoring, determinism, and that
+the evaluation states are fixed, versioned and not a method's training resets."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from rxr_bench.budgets import get_budget
+from rxr_bench.cli import main
+from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.evalset import EVAL_SET_VERSION, build_eval_set
+from rxr_bench.plugins import get_registry
+from rxr_bench.ppo import ActorCritic, PPOConfig
+from rxr_bench.protocols import EpisodePlan, EpisodeRecords, run_episodes
+from rxr_bench.resolve import RunRequest, resolve_run
+from rxr_bench.runner import Run, evaluate_run, load_protocols
+from rxr_bench.tree.store import TreeStore
+from rxr_bench_plugins.protocols.returns import Returns
+from rxr_bench_plugins.protocols.revolutions import Revolutions
+from rxr_bench_plugins.protocols.success_rate import SuccessRate
+from rxr_bench_plugins.reset_sources.tree_source import TreeResets
+
+
+def records(rotation, held, dropped, returns=None, success=None) -> EpisodeRecords:
+    n = len(rotation)
+    return EpisodeRecords(
+        returns=np.asarray(returns if returns is not None else np.zeros(n), dtype=float),
+        success=np.asarray(success if success is not None else np.zeros(n), dtype=bool),
+        dropped=np.asarray(dropped, dtype=bool),
+        rotation_z=np.asarray(rotation, dtype=float),
+        held_steps=np.asarray(held),
+        length=np.asarray(held) + np.asarray(dropped, dtype=int),
+        control_dt=0.1,
+    )
+
+
+def test_revolutions_counts_whole_turns_before_the_drop() -> None:
+    two_pi = 2 * math.pi
+    rec = records(
+        rotation=[0.5, two_pi + 0.1, 2 * two_pi - 0.01, 5 * two_pi, -3.0],
+        held=[10, 100, 200, 600, 30],
+        dropped=[True, True, True, False, True],
+    )
+    scores = Revolutions().score(rec)
+    assert scores["median_revolutions"] == 1.0  # whole turns 0, 1, 1, 5, 0
+    speeds = np.array([0.5 / 1.0, (two_pi + 0.1) / 10, (2 * two_pi - 0.01) / 20,
+                       5 * two_pi / 60, -3.0 / 3.0])  # fmt: skip
+    assert scores["mean_speed"] == pytest.approx(speeds.mean())
+    plan = Revolutions(trials=10, trial_seconds=60.0).plan(None, 0.1)  # type: ignore[arg-type]
+    assert plan == EpisodePlan(starts=10, horizon=600)
+    with pytest.raises(ValueError, match="trials"):
+        Revolutions(trials=0)
+
+
+def test_returns_and_success_rate_scores() -> None:
+    rec = records([0, 0, 0, 0], [5, 100, 100, 2], [True, False, False, True],
+                  returns=[-10.0, 5.0, 7.0, -12.0], success=[0, 1, 1, 0])  # fmt: skip
+    scores = Returns().score(rec)
+    assert scores["mean_return"] == pytest.approx(-2.5)
+    assert scores["drop_rate"] == 0.5
+    assert SuccessRate().score(rec) == {"success_rate": 0.5}
+
+
+def test_protocols_apply_to_their_tasks() -> None:
+    assert [p.name for p in load_protocols("gait")] == ["returns", "revolutions"]
+    assert [p.name for p in load_protocols("g2r")] == ["returns", "success_rate"]
+
+
+@pytest.fixture(scope="module")
+def parts(tmp_path_factory: pytest.TempPathFactory):
+    cache = tmp_path_factory.mktemp("eval-cache")
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    yield task, sim, cache
+    sim.close()
+
+
+def test_eval_set_is_fixed_and_never_a_training_reset(parts, monkeypatch) -> None:
+    task, sim, cache = parts
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
+    budget = get_budget("smoke")
+    first = build_eval_set(sim, task, "cube", budget, TreeStore(cache))
+    again = build_eval_set(sim, task, "cube", budget, TreeStore(cache))
+    assert first.digest == again.digest and len(first) == budget.eval_episodes
+    assert first.describe()["version"] == EVAL_SET_VERSION
+    training = TreeResets(sim, "gait", nodes=budget.tree_nodes * 4, reset_nodes=budget.tree_nodes)
+    states = training.result.tree.states  # every node of the training tree, not only resets
+    distance = np.abs(first.states[:, None, :] - states[None, :, :]).max(axis=-1)
+    assert distance.min() > 1e-6
+    # the states come from the evaluation tree's most-rotated paths, not its root
+    root = sim.initial_state()
+    assert np.abs(first.states - root).max(axis=-1).min() > 1e-6
+
+
+def test_evaluation_depends_on_the_weights_alone(parts, monkeypatch) -> None:
+    task, sim, cache = parts
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
+    batch = EpisodeBatch(task, sim, 1)
+    torch.manual_seed(3)
+    net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, PPOConfig())
+    budget = get_budget("smoke")
+    seed0 = RunRequest(method="fi", task="gait", object="cube", seed=0)
+    seed5 = RunRequest(method="rxr", task="gait", object="cube", seed=5)
+    a = evaluate_run(net, task, sim, seed0, budget)
+    b = evaluate_run(net, task, sim, seed5, budget)
+    assert a == b
+    assert set(a["protocols"]) == {"returns", "revolutions"}
+    revolutions = a["protocols"]["revolutions"]
+    assert revolutions["episodes"] == 10 and revolutions["horizon"] == 600
+    torch.manual_seed(4)
+    other = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15,
+                               PPOConfig())  # fmt: skip
+    assert evaluate_run(other, task, sim, seed0, budget) != a
+
+
+def test_run_episodes_stops_at_drops_and_runs_the_horizon(parts, monkeypatch) -> None:
+    task, sim, cache = parts
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
+    eval_set = build_eval_set(sim, task, "cube", get_budget("smoke"), TreeStore(cache))
+
+    def hold_still(observations: np.ndarray) -> np.ndarray:
+        return np.zeros((len(observations), 15))
+
+    rec = run_episodes(hold_still, task, sim, eval_set, EpisodePlan(starts=4, horizon=30))
+    assert len(rec) == 4
+    assert np.all(rec.length <= 30)
+    assert np.all(rec.held_steps == np.where(rec.dropped, rec.length - 1, rec.length))
+    assert np.all(rec.length[~rec.dropped] == 30)  # the ones that hold run the whole horizon
+    assert get_registry().get("protocol", "revolutions").built
+
+
+def test_evaluate_command_reproduces_the_run(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``rxr-bench evaluate RUN`` gives the run's own evaluation.json, number for number."""
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path / "cache"))
+    request = RunRequest(method="fi", task="gait", object="cube")
+    run = Run.create(resolve_run(get_registry(), request), get_budget("smoke"),
+                     tmp_path / "run", progress=False, log=False)  # fmt: skip
+    run.execute()
+    stored = json.loads((tmp_path / "run" / "evaluation.json").read_text())
+    capsys.readouterr()
+    assert main(["evaluate", str(tmp_path / "run"), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == stored
+    assert main(["evaluate", str(tmp_path / "nothing")]) == 2
+    assert "not a run directory" in capsys.readouterr().err

@@ -1,0 +1,35 @@
+"""The committed leaderboard tables are exactly what their stated command makes from their
+stored runs (leaderboards/tables.json lists each table and its command)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from rxr_bench.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+MANIFEST = json.loads((ROOT / "leaderboards" / "tables.json").read_text())
+
+
+def test_the_manifest_lists_tables_and_the_script_makes_them() -> None:
+    assert MANIFEST
+    script = " ".join((ROOT / "leaderboards" / "gait-mini.sh").read_text().replace("\\\n", " ")
+                      .split())  # fmt: skip
+    for entry in MANIFEST:
+        assert (ROOT / entry["file"]).is_file(), entry["file"]
+        assert entry["command"][-2:] == ["--out", entry["file"]]
+        assert entry["command"][1] == "leaderboards/runs/gait-mini"
+        assert " ".join(["leaderboard", '"$RUNS"', *entry["command"][2:]]) in script
+
+
+@pytest.mark.parametrize("entry", MANIFEST, ids=[e["file"] for e in MANIFEST])
+def test_a_shipped_table_is_regenerated_bit_for_bit(
+    entry: dict, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.chdir(ROOT)
+    out = tmp_path / Path(entry["file"]).name
+    assert main([*entry["command"][:-1], str(out)]) == 0
+    assert out.read_bytes() == (ROOT / entry["file"]).read_bytes()
