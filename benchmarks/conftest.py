@@ -1,11 +1,23 @@
 """Speed benchmarks. Each measures its baseline in the same run, interleaved with the code
 under test, and asserts a floor on the ratio, never an absolute time: this machine and CI
-runners are shared and noisy."""
+runners are shared and noisy.
+
+``RXR_BENCH_SHORT=1`` runs every benchmark in its short mode (fewer rounds and steps), as CI
+does; floors are the same. A floor guards against regressions and sits below the ratio
+measured here, with room for noise; where an issue asks for more (a *target*), the benchmark
+prints the target and whether it is met, without failing on it.
+"""
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Callable
+
+
+def short() -> bool:
+    """Short mode (CI): ``RXR_BENCH_SHORT=1``."""
+    return os.environ.get("RXR_BENCH_SHORT", "") not in ("", "0")
 
 
 def interleaved_best(
@@ -23,3 +35,11 @@ def interleaved_best(
         baseline()
         best_baseline = min(best_baseline, time.perf_counter() - started)
     return best_subject, best_baseline
+
+
+def verdict(name: str, ratio: float, floor: float, target: float | None = None) -> str:
+    """One printed line per ratio: its floor, and its target where an issue sets one."""
+    line = f"{name}: ratio {ratio:.3f} (floor {floor}"
+    if target is not None:
+        line += f"; target {target}: {'met' if ratio >= target else 'NOT met'}"
+    return line + ")"

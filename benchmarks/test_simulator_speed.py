@@ -15,7 +15,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from benchmarks.conftest import interleaved_best
+from benchmarks.conftest import interleaved_best, short, verdict
 from rxr_bench.build import build_simulator
 from rxr_bench.plugins import get_registry
 
@@ -39,7 +39,7 @@ def test_mujoco_batched_step_keeps_up_with_bare_rollout(benchmark) -> None:
         ours, bare = interleaved_best(
             lambda: sim.step(states, targets[:, :1]),
             lambda: pool.rollout(sim.model, datas, initial, one_period, initial_warmstart=zeros),
-            rounds=15,
+            rounds=5 if short() else 15,
         )
         steps = BATCH * n
         ratio = bare / ours
@@ -47,6 +47,7 @@ def test_mujoco_batched_step_keeps_up_with_bare_rollout(benchmark) -> None:
         many, continuous = interleaved_best(
             lambda: sim.step(states, targets),
             lambda: pool.rollout(sim.model, datas, initial, control),
+            rounds=3 if short() else 9,
         )
         long_ratio = continuous / many
         benchmark.extra_info.update(
@@ -55,7 +56,7 @@ def test_mujoco_batched_step_keeps_up_with_bare_rollout(benchmark) -> None:
         )  # fmt: skip
         print(
             f"\nmujoco step, one period: {steps / ours:,.0f} physics steps/s, bare rollout "
-            f"{steps / bare:,.0f}/s: ratio {ratio:.3f} (floor {FLOOR}); {PERIODS} periods "
+            f"{steps / bare:,.0f}/s: {verdict('one period', ratio, FLOOR)}; {PERIODS} periods "
             f"against one continuous rollout: ratio {long_ratio:.3f}"
         )
         benchmark.pedantic(sim.step, args=(states, targets), rounds=3, iterations=1)

@@ -4,18 +4,19 @@ from __future__ import annotations
 
 import time
 
+from benchmarks.conftest import short, verdict
 from rxr_bench.build import build_simulator
 from rxr_bench.plugins import get_registry
 from rxr_bench.tree.grrt import Grower, TreeParams
 
-NODES = 8
+NODES = 4 if short() else 8
 LITERAL_FLOOR = 5.0
 
 
 def _rate(sim, params: TreeParams, mode: str) -> tuple[float, object]:
     best = float("inf")
     tree = None
-    for _ in range(2):
+    for _ in range(1 if short() else 2):
         started = time.perf_counter()
         tree, _, _ = Grower(sim, params, mode).grow(NODES + 1)
         best = min(best, time.perf_counter() - started)
@@ -39,7 +40,8 @@ def test_fast_grrt_against_literal_alg1(benchmark) -> None:
         )
         print(
             f"\nG-RRT at K_max=16: fast {fast:.1f} nodes/s, literal {literal:.2f} nodes/s "
-            f"(x{fast / literal:.1f}, floor {LITERAL_FLOOR}), literal with early drop exit "
+            f"({verdict('fast against literal', fast / literal, LITERAL_FLOOR)}), "
+            "literal with early drop exit "
             f"{early:.2f} nodes/s (x{fast / early:.1f})"
         )
         benchmark.pedantic(lambda: Grower(sim, params, "fast").grow(3), rounds=1, iterations=1)

@@ -35,6 +35,26 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from rxr_bench.compare import compare, format_changes
+    from rxr_bench.leaderboard import build, collect
+
+    baseline_path = Path(args.baseline)
+    try:
+        baseline = json.loads(baseline_path.read_text())
+        baseline["tables"]
+    except (OSError, ValueError, KeyError, TypeError):
+        raise UsageError(
+            f"{baseline_path} is not a leaderboard JSON (make one with "
+            "'rxr-bench leaderboard RUNS --format json --out FILE')"
+        ) from None
+    collection = collect([Path(p) for p in args.runs], budget=args.budget)
+    current = build(collection, _categories(), _method_order())
+    changes = compare(current, baseline)
+    sys.stdout.write(format_changes(changes))
+    return 1 if any(c.verdict == "regression" for c in changes) else 0
+
+
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from rxr_bench.runner import Run
 
@@ -149,6 +169,19 @@ def add_parsers(sub) -> None:
     )
     board.add_argument("--out", help="write to this file (atomically) instead of stdout")
     board.set_defaults(handler=cmd_leaderboard)
+
+    comp = sub.add_parser(
+        "compare",
+        help="compare runs with a baseline leaderboard; exit 1 on a regression",
+        description="Build the leaderboard of RUNS and compare every cell it shares with the "
+        "baseline (a 'leaderboard --format json' file): a cell whose interquartile mean falls "
+        "below the baseline's 95%% interval is a regression (exit 1); above it, an improvement. "
+        "Prints the table of differences.",
+    )
+    comp.add_argument("runs", nargs="+", metavar="RUNS", help="run directories or folders")
+    comp.add_argument("--baseline", required=True, help="baseline leaderboard JSON file")
+    comp.add_argument("--budget", help="only runs of this budget")
+    comp.set_defaults(handler=cmd_compare)
 
     evaluate = sub.add_parser(
         "evaluate",

@@ -142,6 +142,7 @@ def _frame(runs: list[RunRecord], categories: dict[str, str]) -> pd.DataFrame:
                         "protocol": protocol,
                         "protocol_version": result["version"],
                         "metric": metric,
+                        "lower_is_better": metric in result.get("lower_is_better", []),
                         "value": float(result["metrics"][metric]),
                         "object": request["object"],
                         "category": categories.get(request["object"], "other"),
@@ -237,7 +238,8 @@ def _table(task: str, protocol: str, metric: str, group: pd.DataFrame,
            method_order: list[str]) -> dict[str, Any]:  # fmt: skip
     where = f"one table ({task} / {protocol} / {metric})"
     _refuse_mixed(group, ("budget", "budget_version", "suite_version", "task_version",
-                          "protocol_version", "eval_set_version"), where)  # fmt: skip
+                          "protocol_version", "eval_set_version", "lower_is_better"),
+                  where)  # fmt: skip
     rank = {name: i for i, name in enumerate(method_order)}
     methods = sorted(group["method"].unique(), key=lambda m: (rank.get(m, len(rank)), m))
     for method, column in group.groupby("method"):
@@ -276,6 +278,7 @@ def _table(task: str, protocol: str, metric: str, group: pd.DataFrame,
         "protocol": protocol,
         "protocol_version": first["protocol_version"],
         "metric": metric,
+        "lower_is_better": bool(first["lower_is_better"]),
         "budget": first["budget"],
         "budget_version": first["budget_version"],
         "suite_version": first["suite_version"],

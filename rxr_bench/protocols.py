@@ -53,12 +53,15 @@ class EpisodeRecords:
 
 class Protocol(ABC):
     """One evaluation protocol. ``metrics`` lists what :meth:`score` returns, the first being
-    the protocol's headline; ``leaderboard`` the metrics that get a leaderboard table."""
+    the protocol's headline; ``leaderboard`` the metrics that get a leaderboard table (higher
+    is better unless listed in ``lower_is_better``)."""
 
     name: ClassVar[str]
     version: ClassVar[str] = "1"
     metrics: ClassVar[tuple[str, ...]]
     leaderboard: ClassVar[tuple[str, ...]]
+    lower_is_better: ClassVar[tuple[str, ...]] = ()
+    """Metrics where less is better (regression checks mirror their test)."""
 
     @abstractmethod
     def plan(self, task: Task, control_dt: float) -> EpisodePlan: ...
@@ -171,6 +174,7 @@ def evaluate_protocols(
             "horizon": plan.horizon or task.episode_steps,
             "metrics": {k: float(v) for k, v in metrics.items()},
             "leaderboard": list(protocol.leaderboard),
+            "lower_is_better": list(protocol.lower_is_better),
             "per_episode": {
                 "returns": records.returns.tolist(),
                 "rotation_z": records.rotation_z.tolist(),

@@ -172,11 +172,16 @@ class Task(ABC):
         dropped = diverged | ~np.isfinite(fall) | (np.nan_to_num(fall, nan=-1.0) < -DROP_MARGIN)
         error = quat_angle(quat, episodes.goal)
         reward, success = self.reward(readout, episodes, turn, error, dt)
-        reward = np.where(dropped, DROP_PENALTY, reward)
+        reward = np.where(dropped, self.drop_reward(episodes), reward)
         success = success & ~dropped
         episodes.previous_error = error
         episodes.steps = episodes.steps + 1
         return StepOutcome(reward, success, dropped, error, episodes.rotation_z.copy())
+
+    def drop_reward(self, episodes: EpisodeVars) -> np.ndarray:
+        """Reward on the step that drops the object (``episodes.steps`` counts the steps
+        before this one). Default: ``DROP_PENALTY``."""
+        return np.full(len(episodes.steps), DROP_PENALTY)
 
     @abstractmethod
     def reward(

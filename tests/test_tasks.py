@@ -85,7 +85,9 @@ def test_gait_reward_avoids_the_prototypes_failure_modes(sim) -> None:
     hold_return = sum(_score(task, sim, creep)[0])
     twist = [_turned(sim, 0.1 * k) for k in range(11)]  # 1 rad at 1 rad/s
     twist_rewards, _ = _score(task, sim, twist)
-    twist_and_drop = sum(twist_rewards) + DROP_PENALTY
+    dropped_at = EpisodeVars.start(twist[0], twist[0].object_quat)
+    dropped_at.steps[:] = len(twist_rewards)
+    twist_and_drop = sum(twist_rewards) + float(task.drop_reward(dropped_at)[0])
     gaiting = [_turned(sim, 0.05 * k) for k in range(steps + 1)]  # 0.5 rad/s for 10 s
     gait_return = sum(_score(task, sim, gaiting)[0])
     assert gait_return > hold_return > twist_and_drop + 10
@@ -94,6 +96,24 @@ def test_gait_reward_avoids_the_prototypes_failure_modes(sim) -> None:
     rewards, outcomes = _score(task, sim, [_turned(sim, 0.0), touching])
     assert rewards[0] == pytest.approx(gait_module.ALIVE - 2 * gait_module.W_NON_TIP)
     assert not outcomes[0].dropped[0]
+
+
+def test_gait_dropping_always_costs_more_than_staying(sim) -> None:
+    """Penalties are capped at PENALTY_CAP per step and a drop forfeits that much for every
+    remaining step, so no state makes ending the episode pay (version 1's failure: a random
+    policy's drift penalty outweighed the alive bonus and PPO learned to drop early)."""
+    task = load_task("gait")
+    cap = gait_module.PENALTY_CAP
+    far = _score(task, sim, [_turned(sim, 0.0), _turned(sim, 0.0, shift=(0.2, 0, 0))])[0]
+    assert far[0] == pytest.approx(-cap)  # 19 cm of drift, not held: the cap, no more
+    episodes = EpisodeVars.start(_turned(sim, 0.0), _turned(sim, 0.0).object_quat)
+    for done in range(task.episode_steps):
+        episodes.steps[:] = done
+        remaining = task.episode_steps - done - 1
+        drop = float(task.drop_reward(episodes)[0])
+        assert drop == pytest.approx(DROP_PENALTY - cap * remaining)
+        assert drop < -cap * remaining  # worse than the worst way of staying still
+    assert load_task("gait").version == get_registry().get("task", "gait").version == "2"
 
 
 @pytest.mark.parametrize("name", ["g2r", "reorient"])

@@ -18,6 +18,7 @@ def register_tasks(register: Callable[[TaskSpec], None]) -> None:
             name="gait",
             description="Finger-gaiting: rotate the object about the hand's z axis",
             factory="rxr_bench_plugins.tasks.gait:Gait",
+            version="2",
         )
     )
     register(

@@ -4,10 +4,22 @@ Reward per control step (0.1 s), the paper's terms plus what keeps a grasp worth
 
     r = W_ROTATION * clip(dpsi, -ROTATION_CLIP, ROTATION_CLIP) / dt     rotation about +z
       + ALIVE * 1[>= 3 fingertips touch]                                 holding pays
-      - W_VELOCITY * |v_object|                                          translation
-      - W_DRIFT * max(0, |p - p_0| - DRIFT_FREE)                         drift from start
-      - W_NON_TIP * min(non-fingertip contacts, 3)                       palm / link touches
-    and DROP_PENALTY (-10) instead, on the step that drops the object (episode ends).
+      - min(PENALTY_CAP,                                                 penalties, capped:
+            W_VELOCITY * |v_object|                                      translation
+          + W_DRIFT * max(0, |p - p_0| - DRIFT_FREE)                     drift from start
+          + W_NON_TIP * min(non-fingertip contacts, 3))                  palm / link touches
+    and, on the step that drops the object (the episode ends), instead
+        DROP_PENALTY - PENALTY_CAP * (steps the episode had left)
+
+so dropping always costs more than staying, however the grasp is doing: staying costs at
+most PENALTY_CAP per step (and earns the rotation), dropping forfeits that much for every
+remaining step and 10 more.
+
+Version 2 (this): penalties capped and the drop forfeits the remaining steps. Version 1 paid
+a flat -10 on a drop with uncapped penalties; measured with a random policy of the initial
+action noise on the cube, the drift penalty alone averaged -0.25 per step against +0.15 of
+alive bonus, so ending an episode early paid, and PPO learned to drop the object sooner
+(training episodes shortened from 45 to 11 steps over 98k steps while the return rose).
 
 Checked against a prototype's failure modes (tests/test_tasks.py replays each):
 - "twist ~1 rad then crash paid more than holding on": a 1 rad twist earns at most 10, then
@@ -25,7 +37,7 @@ from __future__ import annotations
 import numpy as np
 
 from rxr_bench.simulator import Readout
-from rxr_bench.task import MIN_TIPS_FOR_GRASP, EpisodeVars, Task
+from rxr_bench.task import DROP_PENALTY, MIN_TIPS_FOR_GRASP, EpisodeVars, Task
 
 ROTATION_CLIP = 0.1
 """rad per step: rotation rate is rewarded up to 1 rad/s (the paper's real hand turned at
@@ -40,14 +52,21 @@ DRIFT_FREE = 0.01
 W_DRIFT = 20.0
 """Per m of drift beyond 1 cm: -0.2 at 2 cm beyond, as much as the alive bonus."""
 W_NON_TIP = 0.1
+PENALTY_CAP = 0.2
+"""Most the three penalties take per step together: the alive bonus, so a held step never
+scores below its rotation term."""
 EPISODE_STEPS = 100
 """10 s at 10 Hz: long enough for about half a revolution at the real hand's speed."""
 
 
 class Gait(Task):
     name = "gait"
-    version = "1"
+    version = "2"
     episode_steps = EPISODE_STEPS
+
+    def drop_reward(self, episodes: EpisodeVars) -> np.ndarray:
+        remaining = np.maximum(self.episode_steps - episodes.steps - 1, 0)
+        return DROP_PENALTY - PENALTY_CAP * remaining
 
     def reward(
         self,
@@ -61,11 +80,10 @@ class Gait(Task):
         held = readout.tip_contact.sum(axis=-1) >= MIN_TIPS_FOR_GRASP
         speed = np.linalg.norm(np.nan_to_num(readout.object_linvel), axis=-1)
         drift = np.linalg.norm(np.nan_to_num(readout.object_pos - episodes.initial_pos), axis=-1)
-        reward = (
-            rotation
-            + ALIVE * held
-            - W_VELOCITY * speed
-            - W_DRIFT * np.maximum(0.0, drift - DRIFT_FREE)
-            - W_NON_TIP * np.minimum(readout.non_tip_contact, 3)
+        penalty = (
+            W_VELOCITY * speed
+            + W_DRIFT * np.maximum(0.0, drift - DRIFT_FREE)
+            + W_NON_TIP * np.minimum(readout.non_tip_contact, 3)
         )
+        reward = rotation + ALIVE * held - np.minimum(penalty, PENALTY_CAP)
         return reward, np.zeros(len(reward), dtype=bool)
