@@ -2,8 +2,8 @@
 """Set up the development environment and run the two project commands.
 
     python3 dev.py run    # the main job on the small default (creates .venv on first use)
-    python3 dev.py test   # lint, format check and the test suite (creates .venv on first use)
-    python3 dev.py bench  # the speed benchmarks (ratios against baselines measured alongside)
+    python3 dev.py test   # lint, format check, the test suite, the benchmarks in short mode
+    python3 dev.py bench  # the speed benchmarks in full (ratios against same-run baselines)
 
 Each command is complete by itself on a fresh machine with nothing but Python 3.11: it creates
 ``.venv``, installs the project (editable) with its development extras, and reinstalls only
@@ -81,6 +81,24 @@ def run_tests(extra: list[str]) -> int:
     code = call([tool("pytest"), *extra])
     if code == 5:
         print("dev.py: error: pytest collected no tests", file=sys.stderr)
+    if code != 0 or extra:  # with arguments, the caller chose what to run
+        return code
+    return run_benchmarks(short=True)
+
+
+def run_benchmarks(short: bool, extra: tuple[str, ...] = ()) -> int:
+    """The speed benchmarks; short mode (as CI runs them) keeps their JSON report in
+    .benchmarks/short.json."""
+    env = {**os.environ, "RXR_BENCH_SHORT": "1"} if short else None
+    report = ROOT / ".benchmarks" / ("short.json" if short else "full.json")
+    report.parent.mkdir(exist_ok=True)
+    command = [tool("pytest"), "benchmarks", "-s", "-q", f"--benchmark-json={report}", *extra]
+    print(("+ RXR_BENCH_SHORT=1 " if short else "+ ") + " ".join(command), flush=True)
+    code = subprocess.call(command, cwd=ROOT, env=env)
+    if code == 5:
+        print("dev.py: error: pytest collected no benchmarks", file=sys.stderr)
+    elif code != 0:
+        print(f"dev.py: speed benchmarks failed (exit {code}); report {report}", file=sys.stderr)
     return code
 
 
@@ -94,7 +112,7 @@ def main(argv: list[str]) -> int:
     if command == "test":
         return run_tests(extra)
     if command == "bench":
-        return call([tool("pytest"), "benchmarks", "-s", *extra])
+        return run_benchmarks(short=False, extra=tuple(extra))
     return call([tool(MAIN_JOB[0]), *MAIN_JOB[1:], *extra])
 
 

@@ -69,12 +69,13 @@ def test_reset_to_a_given_state_and_a_drop_terminates_with_the_flag() -> None:
     )
     env.reset(seed=0, options={"state": opened})
     assert np.array_equal(env.batch.states[0], opened)
-    for _ in range(10):
+    for step in range(1, 11):
         _, reward, terminated, truncated, info = env.step(np.zeros(15, dtype=np.float32))
         if terminated:
             break
     assert terminated and not truncated
-    assert info["dropped"] and reward == DROP_PENALTY
+    remaining = env.batch.task.episode_steps - step  # a gait drop forfeits the cap per step
+    assert info["dropped"] and reward == pytest.approx(DROP_PENALTY - 0.2 * remaining)
     env.close()
 
 
@@ -127,13 +128,13 @@ def test_batched_env_resets_finished_copies_in_the_same_step() -> None:
         sim.grasp.q_open, start.object_pos[0], start.object_quat[0], setpoint=sim.grasp.q_open
     )
     env.reset(seed=0, options={"state": np.stack([opened, sim.initial_state()])})
-    for _ in range(10):
+    for step in range(1, 11):
         obs, rewards, terminated, _, info = env.step(np.zeros((2, 15), np.float32))
         if terminated.any():
             break
     assert terminated.tolist() == [True, False]
     assert info["_final_obs"].tolist() == [True, False]
-    assert rewards[0] == DROP_PENALTY
+    assert rewards[0] == pytest.approx(DROP_PENALTY - 0.2 * (100 - step))
     # Copy 0 starts again from the initial grasp: its observation is the grasp's.
     assert np.allclose(env.batch.states[0], sim.initial_state())
     assert not np.array_equal(info["final_obs"][0], obs[0])
