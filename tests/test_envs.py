@@ -69,12 +69,14 @@ def test_reset_to_a_given_state_and_a_drop_terminates_with_the_flag() -> None:
     )
     env.reset(seed=0, options={"state": opened})
     assert np.array_equal(env.batch.states[0], opened)
-    for step in range(1, 11):
+    taken = 0
+    for _ in range(10):
         _, reward, terminated, truncated, info = env.step(np.zeros(15, dtype=np.float32))
+        taken += 1
         if terminated:
             break
     assert terminated and not truncated
-    remaining = env.batch.task.episode_steps - step  # a gait drop forfeits the cap per step
+    remaining = env.batch.task.episode_steps - taken  # a gait drop forfeits the cap per step
     assert info["dropped"] and reward == pytest.approx(DROP_PENALTY - 0.2 * remaining)
     env.close()
 
@@ -128,13 +130,15 @@ def test_batched_env_resets_finished_copies_in_the_same_step() -> None:
         sim.grasp.q_open, start.object_pos[0], start.object_quat[0], setpoint=sim.grasp.q_open
     )
     env.reset(seed=0, options={"state": np.stack([opened, sim.initial_state()])})
-    for step in range(1, 11):
+    taken = 0
+    for _ in range(10):
         obs, rewards, terminated, _, info = env.step(np.zeros((2, 15), np.float32))
+        taken += 1
         if terminated.any():
             break
     assert terminated.tolist() == [True, False]
     assert info["_final_obs"].tolist() == [True, False]
-    assert rewards[0] == pytest.approx(DROP_PENALTY - 0.2 * (100 - step))
+    assert rewards[0] == pytest.approx(DROP_PENALTY - 0.2 * (100 - taken))
     # Copy 0 starts again from the initial grasp: its observation is the grasp's.
     assert np.allclose(env.batch.states[0], sim.initial_state())
     assert not np.array_equal(info["final_obs"][0], obs[0])
