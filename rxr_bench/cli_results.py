@@ -121,6 +121,9 @@ def cmd_replay(args: argparse.Namespace) -> int:
                 if k not in ("episode", "label", "complete")
             )
             print(f"    {episode['episode']:>3} {episode['label']}: {outcome}")
+        for protocol, metrics in report["metrics"].items():
+            values = ", ".join(f"{k} {v:.3g}" for k, v in metrics.items())
+            print(f"  metrics    {protocol}: {values}")
         if "resimulation" in report:
             r = report["resimulation"]
             verdict = "reproduces" if r["reproduces"] else "DIFFERS"

@@ -11,6 +11,7 @@ panel draws them):
 - ``/object`` — the object's exact pose (w, x, y, z quaternion) and accumulated z rotation;
 - ``/episode`` — episode boundaries: the exact initial state and goal at ``start`` (what
   ``replay --resimulate`` needs), the outcome at ``end``;
+- ``/metrics`` — every protocol's metrics, once the episodes are recorded;
 - ``/tree`` — ``foxglove.SceneUpdate``: tree nodes as spheres at their object orientation
   (rotation vector, scaled) and edges as lines, redrawn as the tree grows.
 
@@ -107,6 +108,7 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "rxr_bench.Touch": {"type": "object", "title": "rxr_bench.Touch"},
     "rxr_bench.ObjectPose": {"type": "object", "title": "rxr_bench.ObjectPose"},
     "rxr_bench.Episode": {"type": "object", "title": "rxr_bench.Episode"},
+    "rxr_bench.Metrics": {"type": "object", "title": "rxr_bench.Metrics"},
 }
 TOPICS = {
     "/tf": "foxglove.FrameTransform",
@@ -115,6 +117,7 @@ TOPICS = {
     "/object": "rxr_bench.ObjectPose",
     "/episode": "rxr_bench.Episode",
     "/tree": "foxglove.SceneUpdate",
+    "/metrics": "rxr_bench.Metrics",
 }
 
 
@@ -361,6 +364,10 @@ class Recorder:
             self._write("/tree", ns, {"deletions": [], "entities": [entity]})
         self._clock_ns += len(stops) * 500_000_000 + EPISODE_GAP_NS
 
+    def metrics(self, results: dict[str, Any]) -> None:
+        """The evaluation's metrics per protocol, after the episodes."""
+        self._write("/metrics", self._clock_ns, results)
+
     def close(self) -> None:
         if self._closed:
             return
@@ -377,6 +384,10 @@ class Recording:
     """(topic, log time ns, decoded JSON), in file order."""
     complete: bool
     """False when the file was cut off: only its complete chunks were read."""
+
+    def metrics(self) -> dict[str, Any]:
+        found = [m for t, _, m in self.messages if t == "/metrics"]
+        return found[-1] if found else {}
 
     def topic_counts(self) -> dict[str, int]:
         return dict(sorted(Counter(topic for topic, _, _ in self.messages).items()))

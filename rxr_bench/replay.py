@@ -21,6 +21,7 @@ def summary(recording: Recording) -> dict[str, Any]:
         "metadata": {k: v for k, v in metadata.items() if k != "config"},
         "topics": recording.topic_counts(),
         "episodes": recording.episodes(),
+        "metrics": recording.metrics(),
     }
 
 

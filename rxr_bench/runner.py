@@ -414,6 +414,8 @@ def evaluate_run(
         )
     try:
         results = evaluate_protocols(policy, task, sim, eval_set, protocols, recorder)
+        if recorder is not None:
+            recorder.metrics({name: r["metrics"] for name, r in results.items()})
     finally:
         if recorder is not None:
             recorder.close()

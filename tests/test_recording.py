@@ -111,6 +111,33 @@ def test_replay_summarises_and_resimulates_to_1e_9(
     assert "no episode 9" in capsys.readouterr().err
 
 
+def test_evaluate_records_episodes_and_metrics(tmp_path: Path, monkeypatch, capsys) -> None:
+    from rxr_bench.plugins import get_registry
+    from rxr_bench.resolve import RunRequest, resolve_run
+    from rxr_bench.runner import Run
+
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path / "cache"))
+    request = RunRequest(method="fi", task="gait", object="cube")
+    run = Run.create(
+        resolve_run(get_registry(), request),
+        get_budget("smoke"),
+        tmp_path / "run",
+        progress=False,
+        log=False,
+    )
+    run.record = tmp_path / "run.mcap"
+    run.execute()
+    evaluation = json.loads((tmp_path / "run" / "evaluation.json").read_text())
+    recording = read_recording(tmp_path / "run.mcap")
+    assert recording.complete
+    assert json.loads(recording.metadata["config"])["request"]["method"] == "fi"
+    assert recording.metrics() == {k: v["metrics"] for k, v in evaluation["protocols"].items()}
+    # 10 returns episodes and 10 revolutions trials (the smoke evaluation set)
+    assert len(recording.episodes()) == 20
+    assert main(["replay", str(tmp_path / "run.mcap")]) == 0
+    assert "metrics    returns: mean_return" in capsys.readouterr().out
+
+
 def test_replay_of_a_file_that_is_not_a_recording(tmp_path: Path, capsys) -> None:
     (tmp_path / "x.mcap").write_bytes(b"not an mcap file at all")
     assert main(["replay", str(tmp_path / "x.mcap")]) == 2
