@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -91,6 +92,59 @@ def cmd_plot(args: argparse.Namespace) -> int:
     for path in written:
         print(path)
     return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from rxr_bench.sweep import SweepSpec, parse_seeds, run_sweep
+
+    def names(text: str) -> tuple[str, ...]:
+        return tuple(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
+
+    spec = SweepSpec(
+        methods=names(args.methods),
+        tasks=names(args.tasks),
+        objects=names(args.objects),
+        seeds=parse_seeds(args.seeds),
+        budget=args.budget,
+        out=Path(args.out).resolve(),
+        simulator=args.simulator,
+        overrides=tuple(args.set),
+        threads=args.threads,
+        retries=args.retries,
+    )
+    total = len(spec.cells())
+    bar = None
+    if not args.no_progress and sys.stderr.isatty():
+        from tqdm import tqdm
+
+        bar = tqdm(total=total, desc="sweep", unit="run")
+
+    def on_result(result, finished: int, total: int) -> None:
+        line = (
+            f"[{finished}/{total}] {result.cell.name}: {result.status}"
+            f" ({result.seconds:.0f} s, {result.attempts} attempt(s))"
+        )
+        if result.status == "failed":
+            line += f": {result.error} (log {result.log})"
+        (bar.write if bar is not None else print)(line)
+        if bar is not None:
+            bar.update(1)
+
+    print(f"rxr-bench sweep: {total} runs on {args.engine} into {spec.out}", file=sys.stderr)
+    try:
+        results = run_sweep(spec, args.engine, args.workers, args.address, args.gpus, on_result)
+    finally:
+        if bar is not None:
+            bar.close()
+    failed = [r for r in results if r.status == "failed"]
+    counts = {s: sum(r.status == s for r in results) for s in ("complete", "skipped", "failed")}
+    print(
+        f"sweep: {counts['complete']} run, {counts['skipped']} already complete, "
+        f"{counts['failed']} failed; summary {spec.out / 'sweep.json'}"
+    )
+    for result in failed:
+        print(f"  FAILED {result.cell.name}: {result.error} (log {result.log})")
+    return 1 if failed else 0
 
 
 def cmd_replay(args: argparse.Namespace) -> int:
@@ -198,6 +252,47 @@ def add_parsers(sub) -> None:
     evaluate.add_argument("--record", metavar="FILE.mcap", help="record the episodes to MCAP")
     evaluate.add_argument("--json", action="store_true", help="print the evaluation as JSON")
     evaluate.set_defaults(handler=cmd_evaluate)
+
+    sweep = sub.add_parser(
+        "sweep",
+        help="run a grid of methods x tasks x objects x seeds, locally or on Ray",
+        description="Expand the grid and carry out every cell as an 'rxr-bench run' into one "
+        "folder that 'rxr-bench leaderboard' reads. Rerunning the same command skips complete "
+        "runs, resumes interrupted ones and retries failed ones; a failing run never stops the "
+        "others. Exits 1 if any run failed.",
+    )
+    sweep.add_argument("--methods", required=True, help="comma-separated methods")
+    sweep.add_argument("--tasks", required=True, help="comma-separated tasks")
+    sweep.add_argument("--objects", required=True, help="comma-separated objects")
+    sweep.add_argument("--seeds", default="0", help="seeds: 0-4, 0,2,5 (default: 0)")
+    sweep.add_argument("--budget", default="small", help="budget (default: small)")
+    sweep.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a budget field, repeatable",
+    )
+    sweep.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
+    sweep.add_argument(
+        "--engine",
+        default="local",
+        choices=("local", "ray"),
+        help="local process pool (default) or Ray",
+    )
+    sweep.add_argument(
+        "--workers",
+        type=int,
+        default=max(1, (os.cpu_count() or 2) // 2),
+        help="runs at a time (default: half the CPUs)",
+    )
+    sweep.add_argument("--threads", type=int, default=1, help="simulator threads per run")
+    sweep.add_argument("--retries", type=int, default=1, help="retries of a failed run")
+    sweep.add_argument("--address", help="Ray cluster address (default: a local Ray)")
+    sweep.add_argument("--gpus", type=float, default=0.0, help="GPUs per run on Ray")
+    sweep.add_argument("--out", default="runs/sweep", help="results folder")
+    sweep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sweep.set_defaults(handler=cmd_sweep)
 
     replay = sub.add_parser(
         "replay",

@@ -58,7 +58,22 @@ def grow_or_load(
     progress: bool = False,
     max_attempts: int | None = None,
 ) -> TreeResult:
+    """The tree of ``params`` with at least ``nodes`` nodes, from the cache or grown (and
+    cached). Holds the tree's lock throughout, so concurrent callers grow it once."""
     store = store or TreeStore()
+    key = tree_key(tree_identity(sim, params))
+    with store.lock(key):
+        return _grow_or_load(sim, params, nodes, store, progress, max_attempts)
+
+
+def _grow_or_load(
+    sim: Simulator,
+    params: TreeParams,
+    nodes: int,
+    store: TreeStore,
+    progress: bool,
+    max_attempts: int | None,
+) -> TreeResult:
     identity = tree_identity(sim, params)
     key = tree_key(identity)
     npz, _ = store.paths(key)

@@ -13,11 +13,14 @@ Files are written atomically (temporary file, then rename). The JSON holds the S
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import sys
 import zipfile
+from collections.abc import Iterator
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
@@ -65,6 +68,18 @@ class TreeStore:
 
     def __init__(self, root: Path | None = None) -> None:
         self.root = (root or cache_root()) / "trees"
+
+    @contextlib.contextmanager
+    def lock(self, key: str) -> Iterator[None]:
+        """Hold the tree's growth lock: concurrent runs (processes of one sweep, or tasks on
+        one machine) that need the same tree wait for one growth, then load it."""
+        self.root.mkdir(parents=True, exist_ok=True)
+        with (self.root / f"{key}.lock").open("a") as handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
 
     def paths(self, key: str) -> tuple[Path, Path]:
         return self.root / f"{key}.npz", self.root / f"{key}.json"

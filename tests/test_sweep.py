@@ -1,0 +1,124 @@
+"""``rxr-bench sweep``: a smoke grid on both engines (a real local Ray), kill and rerun, and a
+planted crashing cell that is reported while every other cell completes."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from rxr_bench.cli import main
+from rxr_bench.sweep import parse_seeds
+from tests.conftest import PACKAGES, SCRIPTS, pip_install_target
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("sweep-cache")
+
+
+@pytest.fixture
+def env(cache: Path, monkeypatch: pytest.MonkeyPatch) -> dict[str, str]:
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
+    return {**os.environ, "RXR_BENCH_CACHE": str(cache)}
+
+
+def _sweep(out: Path, *extra: str, methods: str = "fi,er", objects: str = "cube,sphere",
+           seeds: str = "0-1") -> list[str]:  # fmt: skip
+    return ["sweep", "--methods", methods, "--tasks", "gait", "--objects", objects,
+            "--seeds", seeds, "--budget", "smoke", "--out", str(out), "--no-progress",
+            *extra]  # fmt: skip
+
+
+def _tables(path: Path, capsys: pytest.CaptureFixture[str]) -> list[dict]:
+    capsys.readouterr()
+    assert main(["leaderboard", str(path), "--format", "json"]) == 0
+    return json.loads(capsys.readouterr().out)["tables"]
+
+
+def test_seed_ranges() -> None:
+    assert parse_seeds("0-4") == (0, 1, 2, 3, 4)
+    assert parse_seeds("0,2,5-6,2") == (0, 2, 5, 6)
+
+
+def test_a_grid_on_both_engines_gives_the_same_leaderboard(
+    tmp_path: Path, env, capsys: pytest.CaptureFixture[str]
+) -> None:
+    pytest.importorskip("ray")
+    assert main(_sweep(tmp_path / "local", "--workers", "2")) == 0
+    local = json.loads((tmp_path / "local" / "sweep.json").read_text())
+    assert [c["status"] for c in local["finished"]] == ["complete"] * 8
+    # Ray (a real local instance) on part of the grid, kept short for CI: its cells must
+    # match the local ones exactly.
+    assert main(_sweep(tmp_path / "ray", "--engine", "ray", "--workers", "2",
+                       methods="fi", objects="cube")) == 0  # fmt: skip
+    ray_tables = _tables(tmp_path / "ray", capsys)
+    local_tables = _tables(tmp_path / "local", capsys)
+    for theirs, ours in zip(ray_tables, local_tables, strict=True):
+        assert theirs["metric"] == ours["metric"]
+        row = next(r for r in ours["rows"] if r["object"] == "cube")
+        assert theirs["rows"][0]["cells"]["fi"] == row["cells"]["fi"]
+    # the full tables hold every method, object and seed
+    assert {m for t in local_tables for m in t["methods"]} == {"fi", "er"}
+    assert all(c["n"] == 2 for t in local_tables for r in t["rows"] for c in r["cells"].values())
+
+
+def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, env) -> None:
+    out = tmp_path / "sweep"
+    command = [str(SCRIPTS / "rxr-bench"), *_sweep(out, "--workers", "1", methods="fi",
+                                                   objects="cube", seeds="0-2")]  # fmt: skip
+    process = subprocess.Popen(command, env=env, start_new_session=True,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    first = out / "fi-gait-cube-mujoco-s0-smoke" / "evaluation.json"
+    deadline = time.monotonic() + 240
+    while not first.exists() and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert first.exists(), "the first run did not finish in time"
+    os.killpg(process.pid, signal.SIGKILL)  # the sweep and the run in progress
+    process.wait()
+    stamp = first.stat().st_mtime_ns
+    rerun = subprocess.run(command, env=env, capture_output=True, text=True, timeout=400)
+    assert rerun.returncode == 0, rerun.stdout + rerun.stderr
+    summary = json.loads((out / "sweep.json").read_text())
+    statuses = {c["cell"]["seed"]: c["status"] for c in summary["finished"]}
+    assert statuses[0] == "skipped" and set(statuses.values()) <= {"skipped", "complete"}
+    assert first.stat().st_mtime_ns == stamp  # not redone
+    for seed in (1, 2):
+        state = json.loads((out / f"fi-gait-cube-mujoco-s{seed}-smoke" / "status.json").read_text())
+        assert state["status"] == "complete"
+
+
+def test_a_crashing_cell_is_reported_and_the_rest_complete(
+    tmp_path: Path, env, tmp_path_factory: pytest.TempPathFactory
+) -> None:
+    site = pip_install_target(PACKAGES / "crashing_plugin", tmp_path_factory.mktemp("crash"))
+    environment = {**env, "PYTHONPATH": str(site)}
+    out = tmp_path / "sweep"
+    result = subprocess.run(
+        [str(SCRIPTS / "rxr-bench"), *_sweep(out, "--workers", "2", "--retries", "1",
+                                             methods="fi,crashing", objects="cube", seeds="0")],
+        env=environment, capture_output=True, text=True, timeout=400,
+    )  # fmt: skip
+    assert result.returncode == 1
+    assert "1 run, 0 already complete, 1 failed" in result.stdout
+    failed = [line for line in result.stdout.splitlines() if line.startswith("  FAILED")]
+    assert len(failed) == 1 and "crashing-gait-cube-mujoco-s0" in failed[0]
+    log = Path(failed[0].rsplit("(log ", 1)[1].rstrip(")"))
+    assert log.read_text().count("planted crash") >= 2  # the first attempt and one retry
+    summary = json.loads((out / "sweep.json").read_text())
+    by_method = {c["cell"]["method"]: c for c in summary["finished"]}
+    assert by_method["fi"]["status"] == "complete"
+    assert by_method["crashing"]["status"] == "failed" and by_method["crashing"]["attempts"] == 2
+
+
+def test_bad_grids_are_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(_sweep(tmp_path, methods="fi,rxx")) == 2
+    assert "did you mean 'rxr'" in capsys.readouterr().err
+    assert main(_sweep(tmp_path, seeds="3-1")) == 2
+    assert main(_sweep(tmp_path, "--set", "bogus=1")) == 2
+    assert not (tmp_path / "sweep.json").exists()
