@@ -65,7 +65,9 @@ def test_a_grid_on_both_engines_gives_the_same_leaderboard(
         assert theirs["rows"][0]["cells"]["fi"] == row["cells"]["fi"]
     # the full tables hold every method, object and seed
     assert {m for t in local_tables for m in t["methods"]} == {"fi", "er"}
-    assert all(c["n"] == 2 for t in local_tables for r in t["rows"] for c in r["cells"].values())
+    seeds = [c["n"] for t in local_tables for r in t["rows"] if r["object"] != "all"
+             for c in r["cells"].values()]  # fmt: skip
+    assert seeds == [2] * len(seeds) and len(seeds) == 3 * 2 * 2  # tables x objects x methods
 
 
 def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, env) -> None:
