@@ -138,17 +138,8 @@ def _rot_z(angle: float) -> np.ndarray:
 
 def fingertip_positions(q: np.ndarray, hand: HandSpec = HAND) -> np.ndarray:
     """Analytic forward kinematics: (n_fingers, 3) fingertip sphere centres in the world."""
-    q = np.asarray(q, dtype=float).reshape(hand.n_fingers, 3)
-    tips = np.empty((hand.n_fingers, 3))
-    down = np.array([0.0, 0.0, -1.0])
-    for i, (roll, flex1, flex2) in enumerate(q):
-        frame = _rot_z(hand.finger_angle(i))
-        base = frame @ np.array([hand.base_radius, 0.0, 0.0])
-        r1 = frame @ _rot_x(roll) @ _rot_y(flex1)
-        elbow = base + r1 @ (down * (hand.knuckle.length + hand.proximal.length))
-        r2 = r1 @ _rot_y(flex2)
-        tips[i] = elbow + r2 @ (down * hand.distal.length)
-    return tips
+    frames = link_frames(q, hand)
+    return np.array([position for name, position, _ in frames if name.endswith("_tip")])
 
 
 def link_frames(q: np.ndarray, hand: HandSpec = HAND) -> list[tuple[str, np.ndarray, np.ndarray]]:
