@@ -7,9 +7,10 @@ shares a leaderboard cell with the named one.
 Sizes on a 2-core machine (measured): the gait environment steps at ~1,400 env steps/s
 batched (16 copies, MuJoCo, 2 threads); PPO trains at ~370 env steps/s including updates and
 the frequent resets of early training, so ``small`` (250k steps, a 1,500-node tree) takes
-about a quarter of an hour, and ``mini`` (98k steps, the same tree) about six minutes, which
-is what a table of 4 methods x 2 objects x 3 seeds can afford in about an hour per table
-on 2 cores.
+about a quarter of an hour. ``mini`` (98k steps, the same tree) is the largest budget whose
+table of 4 methods x 2 objects x 3 seeds finishes in about an hour on 2 cores: measured
+53 min for those 24 runs, two at a time with one simulator thread each (about 4.4 min a run,
+trees already cached).
 
 Version history: 2 (all budgets) added the evaluation set (``eval_tree_nodes``,
 ``eval_episodes`` episodes from its paths instead of repeats of the initial grasp).
