@@ -15,14 +15,22 @@ MANIFEST = json.loads((ROOT / "leaderboards" / "tables.json").read_text())
 
 
 def test_the_manifest_lists_tables_and_the_script_makes_them() -> None:
+    """Each table names the sweep that made its runs and the command that makes it; the
+    reproduction script runs exactly those."""
     assert MANIFEST
     script = " ".join((ROOT / "leaderboards" / "gait-mini.sh").read_text().replace("\\\n", " ")
                       .split())  # fmt: skip
     for entry in MANIFEST:
         assert (ROOT / entry["file"]).is_file(), entry["file"]
         assert entry["command"][-2:] == ["--out", entry["file"]]
-        assert entry["command"][1] == "leaderboards/runs/gait-mini"
+        runs = entry["command"][1]
+        assert entry["sweep"][-2:] == ["--out", runs] and (ROOT / runs).is_dir()
+        assert " ".join(["sweep", *entry["sweep"][1:-2], "--out", '"$RUNS"']) in script
         assert " ".join(["leaderboard", '"$RUNS"', *entry["command"][2:]]) in script
+        assert f"RUNS={runs}" in script
+        summary = json.loads((ROOT / runs / "sweep.json").read_text())
+        assert summary["cells"] == len(summary["finished"])
+        assert {c["status"] for c in summary["finished"]} == {"complete"}
 
 
 @pytest.mark.parametrize("entry", MANIFEST, ids=[e["file"] for e in MANIFEST])
