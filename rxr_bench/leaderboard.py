@@ -41,7 +41,6 @@ class RunRecord:
     status: str
     config: dict[str, Any]
     evaluation: dict[str, Any] | None
-    reason: str = ""
 
     @property
     def request(self) -> dict[str, Any]:

@@ -238,10 +238,10 @@ class Recorder:
                 },
             )
             for topic, offset, message in episode.messages:
-                message = {"episode": index, **message}
-                if topic == "/tf":
-                    message.pop("episode")
-                    message["timestamp"] = _stamp(start + offset)
+                if topic == "/tf":  # Foxglove's schema: the stamp, no extra fields
+                    message = {**message, "timestamp": _stamp(start + offset)}
+                else:
+                    message = {"episode": index, **message}
                 self._write(topic, start + offset, message)
             end = start + round(episode.steps * dt * 1e9)
             self._write(

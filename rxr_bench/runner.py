@@ -198,6 +198,12 @@ class Run:
     def write_evaluation(self, evaluation: dict[str, Any]) -> None:
         write_json(self.directory / "evaluation.json", evaluation)
 
+    def _simulator(self, request: RunRequest):
+        """The run's simulator, with torch on one thread as training and evaluation use it."""
+        torch.set_num_threads(1)
+        options = {"nthread": self.threads} if request.simulator == "mujoco" else None
+        return build_simulator(get_registry(), request.simulator, request.object, options=options)
+
     def evaluate_checkpoint(self, record: Path | None = None) -> dict[str, Any]:
         """Evaluate the run's latest checkpoint (as ``rxr-bench evaluate`` does), recording
         the episodes to ``record`` (MCAP) when given."""
@@ -207,9 +213,7 @@ class Run:
         request = RunRequest(**config["request"])
         budget = Budget(**config["budget"])
         resolve_run(get_registry(), request).require_built()
-        torch.set_num_threads(1)
-        options = {"nthread": self.threads} if request.simulator == "mujoco" else None
-        sim = build_simulator(get_registry(), request.simulator, request.object, options=options)
+        sim = self._simulator(request)
         try:
             task = load_task(request.task)
             batch = EpisodeBatch(task, sim, 1, "down", None)
@@ -247,9 +251,7 @@ class Run:
     def _stages(self, resolved: ResolvedRun, budget: Budget) -> dict[str, Any]:
         request = resolved.request
         torch.manual_seed(request.seed)
-        torch.set_num_threads(1)
-        options = {"nthread": self.threads} if request.simulator == "mujoco" else None
-        sim = build_simulator(get_registry(), request.simulator, request.object, options=options)
+        sim = self._simulator(request)
         try:
             task = load_task(request.task)
             self._stage("resets")
