@@ -59,6 +59,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_evaluate(args: argparse.Namespace) -> int:
     from rxr_bench.runner import Run
 
+    if args.target is not None:
+        return _evaluate_on_target(args)
+    if args.protocol is not None or args.target_option or args.trials or args.trial_seconds:
+        raise UsageError("--protocol, --target-option, --trials and --trial-seconds need --target")
     if args.record and not args.record.endswith(".mcap"):
         raise UsageError(f"--record needs a .mcap file name, got {args.record}")
     run = Run(Path(args.run), progress=False, log=False)
@@ -71,6 +75,30 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         from rxr_bench.cli import format_evaluation
 
         print(format_evaluation(evaluation))
+    return 0
+
+
+def _evaluate_on_target(args: argparse.Namespace) -> int:
+    from rxr_bench.target_eval import evaluate_on_target, format_target_table
+
+    if args.write or args.record:
+        raise UsageError("--write and --record apply to simulation evaluation, not --target")
+    if args.trials is not None and args.trials < 1:
+        raise UsageError(f"--trials must be at least 1, got {args.trials}")
+    if args.trial_seconds is not None and not args.trial_seconds > 0:
+        raise UsageError(f"--trial-seconds must be positive, got {args.trial_seconds}")
+    record = evaluate_on_target(
+        Path(args.run),
+        args.target,
+        args.protocol or "revolutions",
+        args.target_option,
+        args.trials,
+        args.trial_seconds,
+    )
+    if args.json:
+        print(json.dumps(record, indent=2))
+    else:
+        print(format_target_table(record))
     return 0
 
 
@@ -251,6 +279,25 @@ def add_parsers(sub) -> None:
     evaluate.add_argument("--write", action="store_true", help="rewrite its evaluation.json")
     evaluate.add_argument("--record", metavar="FILE.mcap", help="record the episodes to MCAP")
     evaluate.add_argument("--json", action="store_true", help="print the evaluation as JSON")
+    evaluate.add_argument(
+        "--target",
+        help="run the policy closed loop on a hardware target instead (sim, sim2real, "
+        "dynamixel; see 'rxr-bench plugins --kind hardware_target'); stored in RUN/targets/",
+    )
+    evaluate.add_argument(
+        "--protocol", help="protocol to run on the target (default and only: revolutions)"
+    )
+    evaluate.add_argument(
+        "--target-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="hardware target option, repeatable",
+    )
+    evaluate.add_argument("--trials", type=int, help="trials on the target (default: 10)")
+    evaluate.add_argument(
+        "--trial-seconds", type=float, help="longest trial on the target, s (default: 60)"
+    )
     evaluate.set_defaults(handler=cmd_evaluate)
 
     sweep = sub.add_parser(

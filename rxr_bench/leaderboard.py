@@ -26,6 +26,7 @@ from typing import Any
 import pandas as pd
 
 from rxr_bench.errors import UsageError
+from rxr_bench.hardware import load_target_results
 from rxr_bench.stats import CONFIDENCE, RESAMPLES, bootstrap_ci, iqm
 
 LEADERBOARD_VERSION = "1"
@@ -41,6 +42,8 @@ class RunRecord:
     status: str
     config: dict[str, Any]
     evaluation: dict[str, Any] | None
+    targets: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Complete hardware-target evaluations stored beside the run, by target."""
 
     @property
     def request(self) -> dict[str, Any]:
@@ -116,7 +119,8 @@ def collect(
                 Excluded(name, status, "evaluation predates evaluation protocols")
             )
             continue
-        collection.runs.append(RunRecord(name, status, config, evaluation))
+        targets = load_target_results(directory)
+        collection.runs.append(RunRecord(name, status, config, evaluation, targets))
     if methods is not None:
         present = {run.request["method"] for run in collection.runs}
         absent = [m for m in methods if m not in present]
@@ -125,45 +129,97 @@ def collect(
     return collection
 
 
+TARGET_METRICS = ("median_revolutions", "mean_speed")
+"""Metrics of the hardware-target tables (the paper's real-hand table)."""
+PLAIN_TARGET = "sim"
+"""The target the sim-to-real gap is measured against."""
+
+
 def _frame(runs: list[RunRecord], categories: dict[str, str]) -> pd.DataFrame:
-    """One row per run, protocol and leaderboard metric."""
+    """One row per run, protocol and leaderboard metric (and per hardware target)."""
     rows = []
     for run in runs:
         request, budget = run.request, run.config["budget"]
         assert run.evaluation is not None
         eval_set = run.evaluation["eval_set"]
+        method_versions = " / ".join(
+            run.component_version(k) for k in ("method", "reset_source", "pretraining")
+        )
+        common = {
+            "run": run.directory,
+            "task": request["task"],
+            "object": request["object"],
+            "category": categories.get(request["object"], "other"),
+            "simulator": request["simulator"],
+            "seed": int(request["seed"]),
+            "budget": budget["name"],
+            "budget_version": budget["version"],
+            "suite_version": run.config["suite_version"],
+            "task_version": run.component_version("task"),
+            "object_version": run.component_version("object"),
+            "simulator_version": run.component_version("simulator"),
+            "commit": str(run.config.get("git_commit", "unknown"))[:12],
+        }
         for protocol, result in run.evaluation["protocols"].items():
             for metric in result["leaderboard"]:
                 rows.append(
                     {
-                        "run": run.directory,
-                        "task": request["task"],
+                        **common,
                         "protocol": protocol,
                         "protocol_version": result["version"],
                         "metric": metric,
                         "lower_is_better": metric in result.get("lower_is_better", []),
                         "value": float(result["metrics"][metric]),
-                        "object": request["object"],
-                        "category": categories.get(request["object"], "other"),
-                        "simulator": request["simulator"],
                         "method": request["method"],
-                        "seed": int(request["seed"]),
-                        "budget": budget["name"],
-                        "budget_version": budget["version"],
-                        "suite_version": run.config["suite_version"],
-                        "task_version": run.component_version("task"),
-                        "object_version": run.component_version("object"),
-                        "simulator_version": run.component_version("simulator"),
-                        "method_versions": " / ".join(
-                            run.component_version(k)
-                            for k in ("method", "reset_source", "pretraining")
-                        ),
+                        "method_versions": method_versions,
                         "eval_set_version": eval_set["version"],
                         "eval_set": eval_set["digest"],
-                        "commit": str(run.config.get("git_commit", "unknown"))[:12],
                     }
                 )
+        rows.extend(_target_rows(run, common, method_versions))
     return pd.DataFrame(rows)
+
+
+def _target_rows(run: RunRecord, common: dict[str, Any], method_versions: str) -> list[dict]:
+    """Rows of the hardware-target tables: one column per method and target, and a gap
+    column per method and non-plain target (that target's score minus the plain
+    simulation's, seed by seed)."""
+    rows = []
+    method = run.request["method"]
+    for target, record in run.targets.items():
+        protocol = record["protocol"]
+        settings = json.dumps(record["target"].get("options", {}), sort_keys=True)
+        base = {
+            **common,
+            "protocol": f"{protocol['name']} on hardware targets",
+            "protocol_version": protocol["version"],
+            "lower_is_better": False,
+            "eval_set_version": "-",
+            "eval_set": f"{protocol['trials']} trials of {protocol['trial_seconds']} s",
+        }
+        versions = f"{method_versions} / {target} v{record['target']['version']} {settings}"
+        plain = run.targets.get(PLAIN_TARGET)
+        for metric in TARGET_METRICS:
+            value = float(record["metrics"][metric])
+            column = f"{method} · {target}"
+            rows.append({**base, "metric": metric, "value": value, "method": column,
+                         "method_versions": versions})  # fmt: skip
+            if target != PLAIN_TARGET and plain is not None:
+                gap = value - float(plain["metrics"][metric])
+                rows.append({**base, "metric": metric, "value": gap,
+                             "method": f"{method} · {target} gap",
+                             "method_versions": versions})  # fmt: skip
+    return rows
+
+
+def column_order(method_order: list[str], targets: list[str]) -> list[str]:
+    """Methods first, then per method its target columns (plain simulation first) and gaps."""
+    ranked = sorted(targets, key=lambda t: (t != PLAIN_TARGET, t))
+    order = list(method_order)
+    for method in method_order:
+        order.extend(f"{method} · {t}" for t in ranked)
+        order.extend(f"{method} · {t} gap" for t in ranked if t != PLAIN_TARGET)
+    return order
 
 
 def _refuse_mixed(group: pd.DataFrame, columns: tuple[str, ...], where: str) -> None:
@@ -191,6 +247,8 @@ def build(collection: Collection, categories: dict[str, str],
           method_order: list[str]) -> dict[str, Any]:  # fmt: skip
     """The tables, as plain data (what ``--format json`` prints)."""
     frame = _frame(collection.runs, categories)
+    targets = sorted({t for run in collection.runs for t in run.targets})
+    method_order = column_order(method_order, targets)
     tables = []
     if not frame.empty:
         frame = frame.sort_values(["task", "protocol", "metric", "run"], kind="stable")
@@ -344,10 +402,15 @@ def _title(table: dict[str, Any]) -> str:
 
 
 def _subtitle(table: dict[str, Any]) -> str:
+    starts = (
+        f"evaluation set v{table['eval_set_version']}"
+        if table["eval_set_version"] != "-"
+        else "trials from the start grasp"
+    )
     return (
         f"budget {table['budget']} v{table['budget_version']} · suite v{table['suite_version']}"
         f" · task {table['task_version']} · protocol {table['protocol']} "
-        f"v{table['protocol_version']} · evaluation set v{table['eval_set_version']}"
+        f"v{table['protocol_version']} · {starts}"
     )
 
 

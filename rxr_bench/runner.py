@@ -204,6 +204,22 @@ class Run:
         options = {"nthread": self.threads} if request.simulator == "mujoco" else None
         return build_simulator(get_registry(), request.simulator, request.object, options=options)
 
+    def load_net(self, task, sim) -> ActorCritic:
+        """The actor-critic of the run's latest checkpoint (loaded with weights_only)."""
+        config = self.config()
+        if not self.checkpoint.exists():
+            raise UsageError(f"{self.directory} has no checkpoint.pt to evaluate")
+        batch = EpisodeBatch(task, sim, 1, "down", None)
+        net = ActorCritic.create(
+            batch.observation_space.shape[0],
+            batch.critic_size,
+            sim.hand.n_joints,
+            PPOConfig(**{**config["ppo"], "hidden": tuple(config["ppo"]["hidden"])}),
+        )
+        state = torch.load(self.checkpoint, weights_only=True)
+        net.load_state_dict(state["net"])
+        return net
+
     def evaluate_checkpoint(self, record: Path | None = None) -> dict[str, Any]:
         """Evaluate the run's latest checkpoint (as ``rxr-bench evaluate`` does), recording
         the episodes to ``record`` (MCAP) when given."""
@@ -216,15 +232,7 @@ class Run:
         sim = self._simulator(request)
         try:
             task = load_task(request.task)
-            batch = EpisodeBatch(task, sim, 1, "down", None)
-            net = ActorCritic.create(
-                batch.observation_space.shape[0],
-                batch.critic_size,
-                sim.hand.n_joints,
-                PPOConfig(**{**config["ppo"], "hidden": tuple(config["ppo"]["hidden"])}),
-            )
-            state = torch.load(self.checkpoint, weights_only=True)
-            net.load_state_dict(state["net"])
+            net = self.load_net(task, sim)
             return evaluate_run(net, task, sim, request, budget, self.progress, record, config)
         finally:
             sim.close()

@@ -153,8 +153,14 @@ class Simulator(ABC):
 
     @abstractmethod
     def _step(
-        self, states: np.ndarray, targets: np.ndarray, record_substeps: bool
-    ) -> StepResult: ...
+        self,
+        states: np.ndarray,
+        targets: np.ndarray,
+        record_substeps: bool,
+        forces: np.ndarray | None,
+    ) -> StepResult:
+        """``forces`` (B, T, 3) or None: a world-frame force (N) on the object's centre of
+        mass, held through each period (perturbations of the sim-to-real stand-in)."""
 
     @abstractmethod
     def _readout(self, states: np.ndarray) -> Readout: ...
@@ -189,10 +195,16 @@ class Simulator(ABC):
 
     # -- shared --------------------------------------------------------------------------
     def step(
-        self, states: np.ndarray, targets: np.ndarray, *, record_substeps: bool = False
+        self,
+        states: np.ndarray,
+        targets: np.ndarray,
+        *,
+        record_substeps: bool = False,
+        forces: np.ndarray | None = None,
     ) -> StepResult:
         """Advance B states through T control periods: ``states`` (B, S), ``targets``
-        (B, T, 15) joint setpoint targets (rad), clipped to the joint ranges."""
+        (B, T, 15) joint setpoint targets (rad), clipped to the joint ranges; ``forces``
+        (B, T, 3), when given, pushes the object (N, world frame) through each period."""
         states = self.check_states(states)
         targets = np.asarray(targets, dtype=float)
         n = self.hand.n_joints
@@ -202,9 +214,16 @@ class Simulator(ABC):
             )
         if not np.all(np.isfinite(targets)):
             raise UsageError("targets contain NaN or infinite values")
+        if forces is not None:
+            forces = np.asarray(forces, dtype=float)
+            expected = (*targets.shape[:2], 3)
+            if forces.shape != expected or not np.all(np.isfinite(forces)):
+                raise UsageError(
+                    f"forces must be finite with shape {expected} (B, T, 3); got {forces.shape}"
+                )
         ranges = self.hand.joint_ranges
         targets = np.clip(targets, ranges[:, 0], ranges[:, 1])
-        return self._step(states, targets, record_substeps)
+        return self._step(states, targets, record_substeps, forces)
 
     def readout(self, states: np.ndarray) -> Readout:
         """Readout of B states (B, S); rows of NaN states are NaN."""
@@ -225,6 +244,13 @@ class Simulator(ABC):
         """Set the z component of gravity for every later step (the gravity curriculum)."""
         self.params = replace(self.params, gravity=float(gravity))
         self._apply_gravity()
+
+    def set_servo_limits(self, velocity_limit: float = math.inf, latency: float = 0.0) -> None:
+        """Set the controllers' velocity limit and latency for every later step (both act
+        in the setpoint profile, not in the compiled model, so they can change any time)."""
+        params = replace(self.params, velocity_limit=float(velocity_limit), latency=float(latency))
+        params.validate(self.hand)
+        self.params = params
 
     @cached_property
     def grasp(self) -> GraspDesign:

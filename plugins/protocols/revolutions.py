@@ -10,10 +10,9 @@ the evaluation set, so they differ as the real hand's placements do.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from rxr_bench.hardware import revolution_summary
 from rxr_bench.protocols import EpisodePlan, EpisodeRecords, Protocol
 from rxr_bench.task import Task
 
@@ -35,11 +34,5 @@ class Revolutions(Protocol):
         return EpisodePlan(starts=self.trials, horizon=steps)
 
     def score(self, records: EpisodeRecords) -> dict[str, float]:
-        rotation = records.rotation_z
-        whole = np.floor(np.maximum(rotation, 0.0) / (2 * math.pi))
         seconds = np.maximum(records.held_steps, 1) * records.control_dt
-        return {
-            "median_revolutions": float(np.median(whole)),
-            "mean_speed": float(np.mean(rotation / seconds)),
-            "mean_rotation_z": float(np.mean(rotation)),
-        }
+        return revolution_summary(records.rotation_z, seconds)

@@ -31,6 +31,7 @@ from rxr_bench_plugins.simulators.mjcf import build_mjcf
 
 FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 CTRL = mujoco.mjtState.mjSTATE_CTRL.value
+CTRL_AND_XFRC = CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED.value
 SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
 
 
@@ -65,6 +66,7 @@ class MujocoSimulator(Simulator):
         self._setpoint = slice(self.n_full, self.n_full + nj)
         self._target = slice(self.n_full + nj, self.n_full + 2 * nj)
         self._offsets = self.params.offsets(hand)
+        self._object_body = self.model.body("object").id
         self._tip_sensor = [self.model.sensor(f"f{i}_tip_force").adr[0] for i in range(5)]
         self._tip_force_index = np.array([[a + 1, a + 2, a + 3] for a in self._tip_sensor]).ravel()
         self._touch_sensors = [
@@ -148,7 +150,13 @@ class MujocoSimulator(Simulator):
         state[self._target] = state[self._setpoint] if target is None else target
         return state
 
-    def _step(self, states: np.ndarray, targets: np.ndarray, record_substeps: bool) -> StepResult:
+    def _step(
+        self,
+        states: np.ndarray,
+        targets: np.ndarray,
+        record_substeps: bool,
+        forces: np.ndarray | None,
+    ) -> StepResult:
         hand = self.hand
         batch, periods, _ = targets.shape
         n = hand.substeps
@@ -162,6 +170,13 @@ class MujocoSimulator(Simulator):
             self.params.latency_steps(hand),
         )
         control = profile + self._offsets
+        spec = CTRL
+        if forces is not None:
+            # Perturbations ride in the control vector: [ctrl | xfrc_applied of every body].
+            xfrc = np.zeros((batch, periods, n, self.model.nbody, 6))
+            xfrc[:, :, :, self._object_body, :3] = forces[:, :, None, :]
+            control = np.concatenate([control, xfrc.reshape(batch, periods, n, -1)], axis=-1)
+            spec = CTRL_AND_XFRC
         full = np.empty((batch, periods, n, self.n_full))
         # rollout writes into contiguous buffers; inputs are checked above, so skip its checks
         period = np.empty((batch, n, self.n_full))
@@ -179,7 +194,7 @@ class MujocoSimulator(Simulator):
                 state=period,
                 sensordata=sensordata,
                 nstep=n,
-                control_spec=CTRL,
+                control_spec=spec,
                 skip_checks=True,
             )
             full[:, t] = period

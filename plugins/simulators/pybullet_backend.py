@@ -228,9 +228,15 @@ class _World:
 
     # -- stepping ----------------------------------------------------------------------
     def run(
-        self, state: np.ndarray, profile: np.ndarray, targets: np.ndarray, record: bool
+        self,
+        state: np.ndarray,
+        profile: np.ndarray,
+        targets: np.ndarray,
+        record: bool,
+        forces: np.ndarray | None = None,
     ) -> tuple[np.ndarray, np.ndarray | None]:
-        """Run one state through ``profile`` (T, substeps, 15); states after each period."""
+        """Run one state through ``profile`` (T, substeps, 15), pushing the object with
+        ``forces`` (T, 3) when given; states after each period."""
         p, cid = self.p, self.client
         hand = self.config.hand
         periods, substeps, _ = profile.shape
@@ -249,6 +255,11 @@ class _World:
                 p.setJointMotorControlArray(
                     self.hand_id, self.joints, p.TORQUE_CONTROL, forces=tau, physicsClientId=cid
                 )
+                if forces is not None:  # cleared by every stepSimulation, so set each step
+                    com = p.getBasePositionAndOrientation(self.object_id, physicsClientId=cid)
+                    p.applyExternalForce(
+                        self.object_id, -1, forces[t], com[0], p.WORLD_FRAME, physicsClientId=cid
+                    )
                 p.stepSimulation(physicsClientId=cid)
                 if record:
                     z[t * substeps + k] = p.getBasePositionAndOrientation(
@@ -274,12 +285,13 @@ def _worker_init(config: _WorldConfig) -> None:
 
 
 def _worker_run(args: tuple) -> list[tuple[np.ndarray, np.ndarray | None]]:
-    states, profiles, targets, record, gravity = args
+    states, profiles, targets, record, gravity, forces = args
     assert _WORKER is not None
     _WORKER.set_gravity(gravity)
+    pushes = [None] * len(states) if forces is None else list(forces)
     return [
-        _WORKER.run(s, prof, tgt, record)
-        for s, prof, tgt in zip(states, profiles, targets, strict=True)
+        _WORKER.run(s, prof, tgt, record, f)
+        for s, prof, tgt, f in zip(states, profiles, targets, pushes, strict=True)
     ]
 
 
@@ -365,7 +377,13 @@ class PybulletSimulator(Simulator):
         state[NONTIP] = non_tip
         return state
 
-    def _step(self, states: np.ndarray, targets: np.ndarray, record_substeps: bool) -> StepResult:
+    def _step(
+        self,
+        states: np.ndarray,
+        targets: np.ndarray,
+        record_substeps: bool,
+        forces: np.ndarray | None,
+    ) -> StepResult:
         hand = self.hand
         batch = targets.shape[0]
         profile = setpoint_profile(
@@ -380,13 +398,26 @@ class PybulletSimulator(Simulator):
         if self.nworkers > 0 and batch > 1:
             chunks = np.array_split(np.arange(batch), min(self.nworkers, batch))
             jobs = [
-                (states[c], profile[c], targets[c], record_substeps, self.params.gravity)
+                (
+                    states[c],
+                    profile[c],
+                    targets[c],
+                    record_substeps,
+                    self.params.gravity,
+                    None if forces is None else forces[c],
+                )
                 for c in chunks
             ]
             results = [r for part in self._executor().map(_worker_run, jobs) for r in part]
         else:
             results = [
-                self.world.run(states[b], profile[b], targets[b], record_substeps)
+                self.world.run(
+                    states[b],
+                    profile[b],
+                    targets[b],
+                    record_substeps,
+                    None if forces is None else forces[b],
+                )
                 for b in range(batch)
             ]
         out = np.stack([r[0] for r in results])

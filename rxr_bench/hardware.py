@@ -1,0 +1,259 @@
+"""Hardware targets: running a trained policy closed loop on a hand, real or stand-in.
+
+A target (a plugin, see ``plugins/hardware/``) owns one hand and its lifecycle:
+
+    connect()              open the bus or build the simulation; nothing moves yet
+    home(trial)            move to the start grasp of a trial; returns the first reading
+    advance(setpoint)      send new joint setpoints, wait one control period, read back
+    stop()                 stop safely (torque off on a real hand); idempotent, always called
+
+and a :class:`TrialMonitor` that counts object revolutions and sees drops (the stand-in's
+from its simulated object, a real hand's from the operator or a tracker plugin).
+
+The loop itself (:func:`run_trials`) is the same for every target: the policy sees what a
+real hand can sense, ``[q, setpoint, touch]`` (the gait policy observation), so only tasks
+whose policy needs no object pose can run on hardware. Actions map to setpoints exactly as in
+training (:data:`rxr_bench.task.ACTION_SCALE` per step, clipped to the joint ranges).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rxr_bench.errors import UsageError
+from rxr_bench.hand import HAND, HandSpec
+from rxr_bench.task import ACTION_SCALE, Task
+
+TOUCH_THRESHOLD = 1.0
+"""Newtons: the real hand's fingertips ignore touch below this (paper sec. 6.2)."""
+
+
+class HardwareError(RuntimeError):
+    """The hand stopped for a safety reason (lost reply, corrupt packet, limit breach)."""
+
+
+@dataclass(frozen=True)
+class HandReading:
+    """What a hand senses at one control tick."""
+
+    time: float
+    """Seconds since the trial started."""
+    q: np.ndarray
+    """(15,) joint positions from the encoders (rad)."""
+    setpoint: np.ndarray
+    """(15,) the last commanded setpoints (rad)."""
+    touch: np.ndarray
+    """(5,) bool: fingertip force above the touch threshold."""
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """One trial of the revolutions protocol."""
+
+    revolutions: int
+    """Whole revolutions about +z before the drop (or the end of the trial)."""
+    rotation: float
+    """Rotation about +z before the drop (rad); NaN where only revolutions are known."""
+    seconds: float
+    """Time the object was held, at least one control period (so speeds stay finite)."""
+    dropped: bool
+    steps: int
+    """Control steps run."""
+
+    @property
+    def speed(self) -> float:
+        """Mean rotation speed while held (rad/s)."""
+        rotation = self.rotation if math.isfinite(self.rotation) else 2 * math.pi * self.revolutions
+        return rotation / self.seconds
+
+    def as_dict(self) -> dict[str, float | int | bool]:
+        return {**asdict(self), "speed": self.speed}
+
+
+class TrialMonitor(ABC):
+    """Counts revolutions and detects the drop during a trial."""
+
+    @abstractmethod
+    def begin(self, trial: int) -> None: ...
+
+    @abstractmethod
+    def update(self, reading: HandReading) -> bool:
+        """Called after every control step; True once the object has dropped."""
+
+    @abstractmethod
+    def finish(self, trial: int, steps: int, seconds: float) -> TrialResult: ...
+
+
+@dataclass(frozen=True)
+class TargetContext:
+    """What a target's factory is given besides its own options: the run it evaluates."""
+
+    simulator: str
+    """The run's simulator (a stand-in simulates on it)."""
+    object: str
+    task: str
+    hand: HandSpec = HAND
+
+
+class HardwareTarget(ABC):
+    """A hand a policy runs on. Subclasses implement the lifecycle."""
+
+    name: str = "target"
+    realtime: bool = False
+    """Pace the loop to the wall clock (a real hand); a simulation runs as fast as it can."""
+
+    def __init__(self, hand: HandSpec = HAND) -> None:
+        self.hand = hand
+
+    @abstractmethod
+    def connect(self) -> None: ...
+
+    @abstractmethod
+    def home(self, trial: int) -> HandReading: ...
+
+    @abstractmethod
+    def advance(self, setpoint: np.ndarray) -> HandReading: ...
+
+    @abstractmethod
+    def stop(self) -> None: ...
+
+    @abstractmethod
+    def monitor(self) -> TrialMonitor: ...
+
+    def describe(self) -> dict[str, object]:
+        """The target's settings, stored beside its results."""
+        return {"name": self.name}
+
+    def __enter__(self) -> HardwareTarget:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def hardware_observation(task: Task, reading: HandReading) -> np.ndarray:
+    """The policy observation a hand can give: ``[q, setpoint, touch]``."""
+    if task.includes_orientation or task.includes_goal:
+        raise UsageError(
+            f"task '{task.name}' needs the object orientation in its policy observation, "
+            "which a hand does not sense; hardware targets run tasks whose policy sees "
+            "joints and touch alone (gait)"
+        )
+    return np.concatenate([reading.q, reading.setpoint, reading.touch.astype(float)]).astype(
+        np.float32
+    )
+
+
+def next_setpoint(hand: HandSpec, setpoint: np.ndarray, action: np.ndarray) -> np.ndarray:
+    """Training's action-to-setpoint map: a step of ``ACTION_SCALE * action``, clipped."""
+    action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+    ranges = hand.joint_ranges
+    return np.clip(setpoint + ACTION_SCALE * action, ranges[:, 0], ranges[:, 1])
+
+
+def run_trial(
+    target: HardwareTarget,
+    monitor: TrialMonitor,
+    policy: Callable[[np.ndarray], np.ndarray],
+    task: Task,
+    trial: int,
+    trial_seconds: float,
+) -> TrialResult:
+    """One trial: home, then run the policy until the monitor sees a drop or time is up."""
+    dt = target.hand.control_dt
+    steps_max = max(1, round(trial_seconds / dt))
+    reading = target.home(trial)
+    monitor.begin(trial)
+    steps, held = 0, 0
+    tick = time.monotonic()
+    while steps < steps_max:
+        observation = hardware_observation(task, reading)
+        action = np.asarray(policy(observation[None]), dtype=float).reshape(-1)
+        reading = target.advance(next_setpoint(target.hand, reading.setpoint, action))
+        steps += 1
+        if monitor.update(reading):
+            break
+        held += 1
+        if target.realtime:
+            tick += dt
+            time.sleep(max(0.0, tick - time.monotonic()))
+    return monitor.finish(trial, steps, max(held, 1) * dt)
+
+
+def run_trials(
+    target: HardwareTarget,
+    policy: Callable[[np.ndarray], np.ndarray],
+    task: Task,
+    trials: int = 10,
+    trial_seconds: float = 60.0,
+    on_trial: Callable[[TrialResult], None] | None = None,
+) -> list[TrialResult]:
+    """The revolutions protocol on a target: ``trials`` consecutive trials (paper: ten).
+    The target is stopped safely however this ends (error, Ctrl-C)."""
+    if trials < 1 or not trial_seconds > 0:
+        raise UsageError("the revolutions protocol needs trials >= 1 and trial_seconds > 0")
+    results = []
+    with target:
+        monitor = target.monitor()
+        for trial in range(trials):
+            result = run_trial(target, monitor, policy, task, trial, trial_seconds)
+            results.append(result)
+            if on_trial is not None:
+                on_trial(result)
+    return results
+
+
+def revolution_summary(rotation: np.ndarray, seconds: np.ndarray) -> dict[str, float]:
+    """The paper's table from per-trial rotation (rad) and time held (s, at least one control
+    period): median whole revolutions, mean rotation speed (rad/s), mean rotation."""
+    rotation = np.asarray(rotation, dtype=float)
+    whole = np.floor(np.maximum(rotation, 0.0) / (2 * math.pi))
+    speed = rotation / np.asarray(seconds, dtype=float)
+    return {
+        "median_revolutions": float(np.median(whole)),
+        "mean_speed": float(np.mean(speed)),
+        "mean_rotation_z": float(np.mean(rotation)),
+    }
+
+
+def summarise_trials(results: list[TrialResult]) -> dict[str, float]:
+    """:func:`revolution_summary` of trial results (revolutions stand in for unknown angles)."""
+    rotation = np.array(
+        [r.rotation if math.isfinite(r.rotation) else 2 * math.pi * r.revolutions for r in results]
+    )
+    summary = revolution_summary(rotation, np.array([r.seconds for r in results]))
+    summary["median_revolutions"] = float(np.median([r.revolutions for r in results]))
+    summary["drops"] = float(sum(r.dropped for r in results))
+    return summary
+
+
+TARGET_PROTOCOLS = ("revolutions",)
+"""Protocols a hardware target can run (the others need states only a simulator restores)."""
+TARGETS_DIR = "targets"
+
+
+def target_result_path(run_dir: Path, target: str, protocol: str = "revolutions") -> Path:
+    return run_dir / TARGETS_DIR / f"{target}-{protocol}.json"
+
+
+def load_target_results(run_dir: Path) -> dict[str, dict[str, Any]]:
+    """Complete target evaluations stored beside a run, by target name."""
+    results = {}
+    for path in sorted((run_dir / TARGETS_DIR).glob("*-revolutions.json")):
+        try:
+            data = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        if data.get("complete"):
+            results[data["target"]["name"]] = data
+    return results

@@ -1,0 +1,153 @@
+"""``rxr-bench evaluate RUN --target T --protocol revolutions``: a run's policy on a target.
+
+Runs the revolutions protocol (paper sec. 6.2: ten consecutive trials, whole revolutions
+before a drop, mean rotation speed) on a hardware target and stores the result beside the
+run, in ``RUN/targets/<target>-revolutions.json``, which the leaderboard reads (one column per
+target, with the gap to plain simulation). The file is rewritten after every trial, marked
+complete only at the end, so an interrupted evaluation keeps its finished trials.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rxr_bench.build import parse_options
+from rxr_bench.envs import load_task
+from rxr_bench.errors import RxrBenchError, UsageError
+from rxr_bench.hardware import (
+    TARGET_PROTOCOLS,
+    HardwareTarget,
+    TargetContext,
+    TrialResult,
+    run_trials,
+    summarise_trials,
+    target_result_path,
+)
+from rxr_bench.plugins import get_registry
+from rxr_bench.resolve import RunRequest
+
+
+def evaluate_on_target(
+    run_dir: Path,
+    target_name: str,
+    protocol: str = "revolutions",
+    option_pairs: list[str] | None = None,
+    trials: int | None = None,
+    trial_seconds: float | None = None,
+    log: bool = True,
+) -> dict[str, Any]:
+    """Run the protocol on the target and store it beside the run; returns what was stored."""
+    from rxr_bench.runner import Run, git_commit, write_json
+
+    if protocol not in TARGET_PROTOCOLS:
+        raise UsageError(
+            f"protocol '{protocol}' cannot run on a hardware target; valid: "
+            f"{', '.join(TARGET_PROTOCOLS)}"
+        )
+    registry = get_registry()
+    spec = registry.get("hardware_target", target_name)
+    options = parse_options(spec, option_pairs or [])
+    protocol_spec = registry.get("protocol", protocol)
+    defaults = protocol_spec.defaults()
+    trials = defaults["trials"] if trials is None else trials
+    trial_seconds = defaults["trial_seconds"] if trial_seconds is None else trial_seconds
+    run = Run(run_dir, progress=False, log=False)
+    config = run.config()
+    request = RunRequest(**config["request"])
+    if protocol_spec.tasks and request.task not in protocol_spec.tasks:
+        raise UsageError(
+            f"protocol '{protocol}' applies to {', '.join(protocol_spec.tasks)}; "
+            f"{run_dir} is a '{request.task}' run"
+        )
+    task = load_task(request.task)
+    sim = run._simulator(request)
+    try:
+        net = run.load_net(task, sim)
+    finally:
+        sim.close()
+    context = TargetContext(request.simulator, request.object, request.task)
+    target = spec.load_factory()(context, **options)
+    if not isinstance(target, HardwareTarget):
+        raise RxrBenchError(
+            f"hardware target '{target_name}' factory returned {type(target).__name__}"
+        )
+
+    @torch.no_grad()
+    def policy(observation):
+        return net.actor.mean_action(torch.from_numpy(observation)).numpy()
+
+    path = target_result_path(run_dir, target_name, protocol)
+    record: dict[str, Any] = {
+        "target": {**target.describe(), "version": spec.version, "options": options},
+        "protocol": {
+            "name": protocol,
+            "version": protocol_spec.version,
+            "trials": trials,
+            "trial_seconds": trial_seconds,
+        },
+        "run": {"request": config["request"], "budget": config["budget"]["name"]},
+        "checkpoint_steps": _checkpoint_steps(run),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "git_commit": git_commit(),
+        "command": " ".join(sys.argv),
+        "complete": False,
+        "trials": [],
+    }
+    done: list[TrialResult] = []
+
+    def on_trial(result: TrialResult) -> None:
+        done.append(result)
+        record["trials"] = [r.as_dict() for r in done]
+        write_json(path, record)
+        if log:
+            print(
+                f"rxr-bench evaluate: {target_name} trial {len(done)}/{trials}: "
+                f"{result.revolutions} revolutions, {result.speed:.3f} rad/s, "
+                f"{'dropped' if result.dropped else 'held'} after {result.seconds:.1f} s",
+                file=sys.stderr,
+                flush=True,
+            )
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    run_trials(target, policy, task, trials, trial_seconds, on_trial)
+    record["metrics"] = summarise_trials(done)
+    record["complete"] = True
+    write_json(path, record)
+    return record
+
+
+def _checkpoint_steps(run) -> int | None:
+    state = torch.load(run.checkpoint, weights_only=True)
+    steps = state.get("steps")
+    return int(steps) if steps is not None else None
+
+
+def format_target_table(record: dict[str, Any]) -> str:
+    """The paper's real-hand table for one run on one target, trial by trial."""
+    request = record["run"]["request"]
+    protocol = record["protocol"]
+    lines = [
+        f"{protocol['name']} on {record['target']['name']}: {request['method']} / "
+        f"{request['task']} / {request['object']} ({request['simulator']}), "
+        f"{protocol['trials']} trials of up to {protocol['trial_seconds']:g} s",
+        f"  {'trial':>5}  {'revolutions':>11}  {'rotation (rad)':>14}  {'held (s)':>8}  "
+        f"{'speed (rad/s)':>13}  dropped",
+    ]
+    for i, trial in enumerate(record["trials"], 1):
+        lines.append(
+            f"  {i:>5}  {trial['revolutions']:>11}  {trial['rotation']:>14.3f}  "
+            f"{trial['seconds']:>8.1f}  {trial['speed']:>13.3f}  "
+            f"{'yes' if trial['dropped'] else 'no'}"
+        )
+    metrics = record.get("metrics")
+    if metrics:
+        lines.append(
+            f"  median revolutions {metrics['median_revolutions']:g}, mean speed "
+            f"{metrics['mean_speed']:.3f} rad/s, drops {metrics['drops']:g}/{len(record['trials'])}"
+        )
+    return "\n".join(lines)
