@@ -34,3 +34,8 @@ class NotBuiltError(RxrBenchError):
     """A benchmark component that is named and registered but not implemented yet."""
 
     exit_code = 3
+
+
+class HardwareError(RxrBenchError):
+    """A hand stopped for a safety reason (lost or corrupt reply, a port that will not open);
+    its torque is off by the time this reaches the user."""

@@ -29,16 +29,14 @@ from typing import Any
 
 import numpy as np
 
-from rxr_bench.errors import UsageError
+from rxr_bench.errors import HardwareError, UsageError
 from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.task import ACTION_SCALE, Task
 
+__all__ = ["HardwareError"]  # re-exported: targets raise it from here
+
 TOUCH_THRESHOLD = 1.0
 """Newtons: the real hand's fingertips ignore touch below this (paper sec. 6.2)."""
-
-
-class HardwareError(RuntimeError):
-    """The hand stopped for a safety reason (lost reply, corrupt packet, limit breach)."""
 
 
 @dataclass(frozen=True)
@@ -93,6 +91,14 @@ class TrialMonitor(ABC):
     def finish(self, trial: int, steps: int, seconds: float) -> TrialResult: ...
 
 
+class TouchSource(ABC):
+    """Fingertip touch on a real hand (the paper's are custom optical sensors)."""
+
+    @abstractmethod
+    def read(self) -> np.ndarray:
+        """(5,) normal force per fingertip (N); the target applies :data:`TOUCH_THRESHOLD`."""
+
+
 @dataclass(frozen=True)
 class TargetContext:
     """What a target's factory is given besides its own options: the run it evaluates."""
@@ -134,7 +140,11 @@ class HardwareTarget(ABC):
         return {"name": self.name}
 
     def __enter__(self) -> HardwareTarget:
-        self.connect()
+        try:
+            self.connect()
+        except BaseException:
+            self.stop()  # a half-made connection is stopped safely too
+            raise
         return self
 
     def __exit__(self, *exc: object) -> None:

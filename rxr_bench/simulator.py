@@ -112,6 +112,9 @@ class StepResult:
     """(B,) bool: the rollout diverged at some period."""
     substep_object_z: np.ndarray | None = field(default=None)
     """(B, T * substeps) object height after every physics step, when requested."""
+    substep_q: np.ndarray | None = field(default=None)
+    """(B, T * substeps, 15) joint positions (as the encoders read them) after every physics
+    step, when requested."""
 
 
 class Simulator(ABC):

@@ -17,7 +17,7 @@ BUILTIN_NAMES = {
     "simulator": ["mujoco", "pybullet"],
     "reset_source": ["er", "fi", "gc", "rxr_tree", "sgs"],
     "pretraining": ["ipt"],
-    "hardware_target": ["dynamixel", "sim2real"],
+    "hardware_target": ["dynamixel", "sim", "sim2real"],
     "task": ["g2r", "gait", "reorient"],
     "object": ["L", "U", "cube", "cuboid", "cuboid_long", "cylinder", "sphere"],
     "method": ["er", "fi", "fi_ipt", "gc", "rxr", "rxr_ipt", "sgs"],

@@ -19,6 +19,16 @@ SIM2REAL_OPTIONS = (
     Option("seed", int, 0, "seed of the per-trial random draws"),
 )
 
+DYNAMIXEL_OPTIONS = (
+    Option("port", str, "", "serial port of the servo bus, e.g. /dev/ttyUSB0 (required)"),
+    Option("baudrate", int, 1_000_000, "bus baud rate"),
+    Option("joint_map", str, "joint_map.toml", "joint map file (docs/hardware/)"),
+    Option("velocity_limit", float, 0.6, "largest joint speed commanded (rad/s), paper: 0.6"),
+    Option("homing_speed", float, 0.3, "joint speed while homing to the start grasp (rad/s)"),
+    Option("touch", str, "none", "touch source: none, or a module:attribute factory"),
+    Option("tracker", str, "operator", "revolution counter: operator, or module:attribute"),
+)
+
 
 @hookimpl
 def register_hardware_targets(register: Callable[[HardwareTargetSpec], None]) -> None:
@@ -41,6 +51,7 @@ def register_hardware_targets(register: Callable[[HardwareTargetSpec], None]) ->
         HardwareTargetSpec(
             name="dynamixel",
             description="The real hand: 15 Dynamixel XM430 servos over protocol 2.0",
-            factory=None,
+            factory="rxr_bench_plugins.hardware.dynamixel:dynamixel",
+            options=DYNAMIXEL_OPTIONS,
         )
     )

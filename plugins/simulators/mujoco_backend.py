@@ -213,8 +213,12 @@ class MujocoSimulator(Simulator):
         # A diverged rollout is NaN from its first bad period on, never passed off as valid.
         first_bad = np.where(bad.any(axis=1), bad.argmax(axis=1), periods)
         out[np.arange(periods)[None, :] >= first_bad[:, None]] = np.nan
-        z = full[..., self._qpos.start + 17] if record_substeps else None
-        return StepResult(states=out, diverged=diverged, substep_object_z=z)
+        z = q = None
+        if record_substeps:
+            nj = hand.n_joints
+            z = full[..., self._qpos.start + nj + 2]
+            q = full[..., self._qpos.start : self._qpos.start + nj] - self._offsets
+        return StepResult(states=out, diverged=diverged, substep_object_z=z, substep_q=q)
 
     def _readout(self, states: np.ndarray) -> Readout:
         batch = states.shape[0]

@@ -234,14 +234,16 @@ class _World:
         targets: np.ndarray,
         record: bool,
         forces: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, np.ndarray | None]:
+    ) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]:
         """Run one state through ``profile`` (T, substeps, 15), pushing the object with
-        ``forces`` (T, 3) when given; states after each period."""
+        ``forces`` (T, 3) when given; states after each period, and with ``record`` the
+        object height and joint positions after every physics step."""
         p, cid = self.p, self.client
         hand = self.config.hand
         periods, substeps, _ = profile.shape
         out = np.full((periods, STATE_SIZE), np.nan)
         z = np.full(periods * substeps, np.nan) if record else None
+        q_steps = np.full((periods * substeps, NJ), np.nan) if record else None
         current = state.copy()
         kp, kd, limit = hand.kp, hand.kd, self.limit
         for t in range(periods):
@@ -265,6 +267,8 @@ class _World:
                     z[t * substeps + k] = p.getBasePositionAndOrientation(
                         self.object_id, physicsClientId=cid
                     )[0][2]
+                    after = p.getJointStates(self.hand_id, self.joints, physicsClientId=cid)
+                    q_steps[t * substeps + k] = [s[0] for s in after] - self.offsets
             time += substeps * hand.physics_dt
             self.capture(time, current)
             current[SETPOINT : SETPOINT + NJ] = profile[t, -1]
@@ -273,7 +277,7 @@ class _World:
             if not np.all(np.isfinite(current)) or speeds.max() > MAX_SPEED:
                 break
             out[t] = current
-        return out, z
+        return out, (z, q_steps) if record else None
 
 
 _WORKER: _World | None = None
@@ -284,7 +288,7 @@ def _worker_init(config: _WorldConfig) -> None:
     _WORKER = _World(config)
 
 
-def _worker_run(args: tuple) -> list[tuple[np.ndarray, np.ndarray | None]]:
+def _worker_run(args: tuple) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]]:
     states, profiles, targets, record, gravity, forces = args
     assert _WORKER is not None
     _WORKER.set_gravity(gravity)
@@ -421,9 +425,12 @@ class PybulletSimulator(Simulator):
                 for b in range(batch)
             ]
         out = np.stack([r[0] for r in results])
-        z = np.stack([r[1] for r in results]) if record_substeps else None
+        z = q = None
+        if record_substeps:
+            z = np.stack([r[1][0] for r in results])
+            q = np.stack([r[1][1] for r in results])
         diverged = ~np.all(np.isfinite(out[:, -1]), axis=-1)
-        return StepResult(states=out, diverged=diverged, substep_object_z=z)
+        return StepResult(states=out, diverged=diverged, substep_object_z=z, substep_q=q)
 
     def _readout(self, states: np.ndarray) -> Readout:
         offsets = self.params.offsets(self.hand)
