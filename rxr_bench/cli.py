@@ -94,7 +94,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from rxr_bench.runner import Run, default_run_dir
 
     if args.resume:
-        if args.method or args.task or args.object or args.out or args.set:
+        if args.method or args.task or args.object or args.out or args.set or args.task_option:
             raise UsageError("--resume takes the run's own configuration; give nothing else")
         run = Run(
             Path(args.resume),
@@ -110,12 +110,18 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError(f"the following arguments are required: {', '.join(missing)}")
         if args.seed < 0:
             raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
+        from rxr_bench.build import parse_options
+
+        task_spec = get_registry().get("task", args.task)
+        parsed = parse_options(task_spec, args.task_option)
+        defaults = task_spec.defaults()
         request = RunRequest(
             method=args.method,
             task=args.task,
             object=args.object,
             simulator=args.simulator,
             seed=args.seed,
+            task_options={k: v for k, v in parsed.items() if v != defaults[k]},
         )
         resolved = resolve_run(get_registry(), request)
         budget = override(get_budget(args.budget), args.set)
@@ -370,6 +376,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="override one budget field, repeatable (e.g. train_steps=20000)",
     )
     run.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    run.add_argument(
+        "--task-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="task option, repeatable, e.g. transfer=true target_speed=0.4 for gait (see "
+        "'rxr-bench plugins --kind task')",
+    )
     run.add_argument("--out", help="run directory (default: runs/<method>-<task>-...-s<seed>)")
     run.add_argument("--resume", metavar="DIR", help="continue an interrupted run directory")
     run.add_argument(

@@ -23,6 +23,7 @@ from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.simulator import PhysicsParams, Readout, Simulator
 from rxr_bench.task import ACTION_SCALE, EpisodeVars, Task
+from rxr_bench.transfer import TransferCurriculum
 
 PALMS = ("down", "up")
 ENV_ID_VERSION = 0
@@ -40,8 +41,15 @@ class ResetSource(Protocol):
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray: ...
 
 
-def load_task(name: str) -> Task:
-    task = get_registry().get("task", name).load_factory()()
+def load_task(name: str, options: dict[str, Any] | None = None) -> Task:
+    """The task ``name``, built with ``options`` (typed values of options it declares)."""
+    spec = get_registry().get("task", name)
+    for key in options or {}:
+        try:
+            spec.option(key)
+        except KeyError as exc:
+            raise UsageError(str(exc).strip("'\"")) from None
+    task = spec.load_factory()(**(options or {}))
     if not isinstance(task, Task):
         raise UsageError(f"task '{name}': factory returned {type(task).__name__}, not Task")
     return task
@@ -75,6 +83,7 @@ class EpisodeBatch:
         n: int,
         palm: str = "down",
         reset_source: ResetSource | None = None,
+        transfer_seed: int = 0,
     ) -> None:
         self.task, self.sim, self.n = task, sim, n
         self.up_sign = 1.0 if palm == "down" else -1.0
@@ -86,10 +95,34 @@ class EpisodeBatch:
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32))
         self.critic_size = task.critic_size(hand.n_joints, hand.n_fingers)
         self.root_quat = sim.object_pose(sim.initial_state())[1]
+        self.transfer = (
+            TransferCurriculum(sim, n, task.episode_steps, seed=transfer_seed)
+            if task.transfer
+            else None
+        )
+        self.training_progress: float | None = None
+        """Fraction of training done (set by the trainer); None outside training."""
         self.states = np.repeat(sim.initial_state()[None], n, axis=0)
-        self.readout = sim.readout(self.states)
+        self.readout = self._sense(sim.readout(self.states))
         goals = self.task.goal_for(self.root_quat, np.random.default_rng(0), n)
-        self.episodes = EpisodeVars.start(self.readout, goals)
+        self.episodes = EpisodeVars.start(self.readout, goals, self.speed_target)
+
+    def set_training_progress(self, progress: float | None) -> None:
+        """Where training is (0..1), for the transfer curriculum; None outside training."""
+        self.training_progress = progress
+        if self.transfer is not None:
+            self.transfer.set_progress(progress)
+
+    @property
+    def speed_target(self) -> float:
+        """The rotation speed new episodes' rewards track (0 = maximise): the task's target
+        speed, which training for transfer switches on at its curriculum stage."""
+        if self.transfer is not None and self.training_progress is not None:
+            return self.task.target_speed if self.transfer.tracking else 0.0
+        return self.task.target_speed
+
+    def _sense(self, readout: Readout, index: np.ndarray | slice = slice(None)) -> Readout:
+        return readout if self.transfer is None else self.transfer.sense(readout, index)
 
     def start_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
         if self.reset_source is None:
@@ -114,11 +147,13 @@ class EpisodeBatch:
             goals = self.task.goal_for(self.root_quat, rng, count)
         goals = np.asarray(goals, dtype=float).reshape(count, 4)
         goals = goals / np.linalg.norm(goals, axis=-1, keepdims=True)
-        readout = self.sim.readout(new)
+        if self.transfer is not None:
+            self.transfer.on_reset(index, rng)
+        readout = self._sense(self.sim.readout(new), index)
         self.states[index] = new
         for name in Readout.__dataclass_fields__:
             getattr(self.readout, name)[index] = getattr(readout, name)
-        self.episodes.assign(index, EpisodeVars.start(readout, goals))
+        self.episodes.assign(index, EpisodeVars.start(readout, goals, self.speed_target))
 
     def observe(self) -> np.ndarray:
         obs = self.task.policy_observation(self.readout, self.episodes.goal)
@@ -143,9 +178,13 @@ class EpisodeBatch:
         """Advance every copy one control step. Returns rewards and per-copy info arrays."""
         actions = self.check_actions(actions)
         targets = self.readout.target + ACTION_SCALE * actions
-        result = self.sim.step(self.states, targets[:, None])
+        if self.transfer is None:
+            result = self.sim.step(self.states, targets[:, None])
+        else:
+            commanded = self.transfer.command(targets)[:, None]
+            result = self.sim.step(self.states, commanded, forces=self.transfer.pushes())
         states = result.states[:, 0]
-        readout = self.sim.readout(states)
+        readout = self._sense(self.sim.readout(states))
         outcome = self.task.evaluate(
             readout, self.episodes, self.up_sign, result.diverged, self.sim.hand.control_dt
         )

@@ -51,7 +51,11 @@ class RunRecord:
 
     def component_version(self, key: str) -> str:
         component = self.config.get("components", {}).get(key)
-        return f"{component['name']} v{component['version']}" if component else "-"
+        if not component:
+            return "-"
+        label = f"{component['name']} v{component['version']}"
+        options = self.request.get("task_options") if key == "task" else None
+        return f"{label} {json.dumps(options, sort_keys=True)}" if options else label
 
 
 @dataclass

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 from rxr_bench.errors import NotBuiltError, PluginError, UsageError
 from rxr_bench.registry import Registered, Registry
@@ -18,6 +19,8 @@ class RunRequest:
     object: str
     simulator: str = "mujoco"
     seed: int = 0
+    task_options: dict[str, Any] = field(default_factory=dict)
+    """Task options given on the command line (``--task-option``), typed."""
 
 
 @dataclass(frozen=True)
@@ -65,6 +68,7 @@ class ResolvedRun:
                 "object": self.request.object,
                 "simulator": self.request.simulator,
                 "seed": self.request.seed,
+                "task_options": dict(self.request.task_options),
             },
             "components": {
                 key: {
@@ -111,6 +115,11 @@ def resolve_run(registry: Registry, request: RunRequest) -> ResolvedRun:
         )
     if request.seed < 0:
         raise UsageError(f"seed must be a non-negative integer, got {request.seed}")
+    for key in request.task_options:
+        try:
+            task.spec.option(key)
+        except KeyError as exc:
+            raise UsageError(str(exc).strip("'\"")) from None
     return ResolvedRun(
         request=request,
         method=method,

@@ -231,7 +231,7 @@ class Run:
         resolve_run(get_registry(), request).require_built()
         sim = self._simulator(request)
         try:
-            task = load_task(request.task)
+            task = load_task(request.task, request.task_options)
             net = self.load_net(task, sim)
             return evaluate_run(net, task, sim, request, budget, self.progress, record, config)
         finally:
@@ -261,7 +261,7 @@ class Run:
         torch.manual_seed(request.seed)
         sim = self._simulator(request)
         try:
-            task = load_task(request.task)
+            task = load_task(request.task, request.task_options)
             self._stage("resets")
             source, source_options = build_reset_source(
                 resolved, sim, budget, request.seed, self.progress
@@ -278,8 +278,8 @@ class Run:
                         "options": source_options,
                     },
                 )
-            batch = EpisodeBatch(task, sim, budget.num_envs, "down", source)
-            env = RxrTorchEnv(batch, source, seed=request.seed)
+            batch = EpisodeBatch(task, sim, budget.num_envs, "down", source, request.seed)
+            env = RxrTorchEnv(batch, source, seed=request.seed, schedule_steps=budget.train_steps)
             config = PPOConfig()
             net = ActorCritic.create(
                 batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints, config
@@ -316,6 +316,7 @@ class Run:
             self._stage("train")
             env.set_total_steps(trainer.steps)  # schedules count PPO steps, not pre-training's
             self._train(trainer, budget)
+            batch.set_training_progress(None)  # evaluate on the plain simulator
             self._stage("evaluate")
             evaluation = evaluate_run(
                 net, task, sim, request, budget, self.progress, self.record, self.config()

@@ -255,6 +255,21 @@ class Simulator(ABC):
         params.validate(self.hand)
         self.params = params
 
+    def set_model_limits(self, torque_limit: float | None, friction_scale: float) -> None:
+        """Set the joint torque limit (None = the hand's own) and the friction scale for every
+        later step (the transfer curriculum); backends that compile them into their model
+        implement :meth:`_apply_model_limits`."""
+        params = replace(self.params, torque_limit=torque_limit, friction_scale=friction_scale)
+        params.validate(self.hand)
+        self.params = params
+        self._apply_model_limits()
+
+    def _apply_model_limits(self) -> None:
+        raise UsageError(
+            f"simulator {self.name} cannot change its torque limit or friction after it is "
+            "built (the transfer curriculum needs that)"
+        )
+
     @cached_property
     def grasp(self) -> GraspDesign:
         return design_grasp(self.geometry, self.hand)

@@ -64,7 +64,7 @@ def evaluate_on_target(
             f"protocol '{protocol}' applies to {', '.join(protocol_spec.tasks)}; "
             f"{run_dir} is a '{request.task}' run"
         )
-    task = load_task(request.task)
+    task = load_task(request.task, request.task_options)
     sim = run._simulator(request)
     try:
         net = run.load_net(task, sim)

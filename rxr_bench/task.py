@@ -65,9 +65,11 @@ class EpisodeVars:
     goal: np.ndarray
     previous_error: np.ndarray
     steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    speed_target: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    """Rotation speed (rad/s) the reward tracks; 0 = maximise (see the gait task)."""
 
     @classmethod
-    def start(cls, readout: Readout, goal: np.ndarray) -> EpisodeVars:
+    def start(cls, readout: Readout, goal: np.ndarray, speed_target: float = 0.0) -> EpisodeVars:
         quat = readout.object_quat
         return cls(
             initial_pos=readout.object_pos.copy(),
@@ -76,6 +78,7 @@ class EpisodeVars:
             goal=np.asarray(goal, dtype=float).copy(),
             previous_error=quat_angle(quat, goal),
             steps=np.zeros(len(quat), dtype=int),
+            speed_target=np.full(len(quat), float(speed_target)),
         )
 
     def assign(self, index: np.ndarray, other: EpisodeVars) -> None:
@@ -105,6 +108,11 @@ class Task(ABC):
     """Policy observation includes the current object orientation."""
     includes_goal: bool = False
     """Policy observation includes the goal orientation."""
+    target_speed: float = 0.0
+    """Rotation speed (rad/s) the reward tracks instead of maximising (0 = maximise)."""
+    transfer: bool = False
+    """Train for transfer: the real hand's limits come on by a curriculum
+    (:mod:`rxr_bench.transfer`)."""
 
     def policy_size(self, n_joints: int, n_tips: int) -> int:
         return 2 * n_joints + n_tips + 4 * (self.includes_orientation + self.includes_goal)

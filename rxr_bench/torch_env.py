@@ -23,12 +23,20 @@ INFO_KEYS = ("rotation_z", "success", "dropped")
 
 
 class RxrTorchEnv(EnvBase):
-    def __init__(self, batch: EpisodeBatch, reset_source: ResetSource | None, seed: int = 0):
+    def __init__(
+        self,
+        batch: EpisodeBatch,
+        reset_source: ResetSource | None,
+        seed: int = 0,
+        schedule_steps: int | None = None,
+    ):
         super().__init__(batch_size=torch.Size([batch.n]), device="cpu")
         self.batch = batch
         self.reset_source = reset_source
         self.rng = np.random.default_rng(seed)
         self.total_steps = 0
+        self.schedule_steps = schedule_steps
+        """Training length the curricula (gravity aside) are spread over; None = none."""
         n, obs = batch.n, batch.observation_space.shape[0]
         self.observation_spec = Composite(
             observation=Unbounded(shape=(n, obs), dtype=torch.float32),
@@ -41,6 +49,8 @@ class RxrTorchEnv(EnvBase):
         self._apply_gravity()
 
     def _apply_gravity(self) -> None:
+        if self.schedule_steps:
+            self.batch.set_training_progress(min(1.0, self.total_steps / self.schedule_steps))
         if self.reset_source is None:
             return
         gravity = self.reset_source.gravity(self.total_steps)
@@ -48,7 +58,7 @@ class RxrTorchEnv(EnvBase):
             self.batch.sim.set_gravity(gravity * self.batch.up_sign)
 
     def set_total_steps(self, steps: int) -> None:
-        """Resume the step count that schedules (the gravity curriculum) depend on."""
+        """Resume the step count that schedules (the gravity and transfer curricula) use."""
         self.total_steps = int(steps)
         self._apply_gravity()
 

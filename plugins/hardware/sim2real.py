@@ -10,12 +10,13 @@ paper's value:
 - ``touch_threshold`` 1 N: a fingertip reports touch only above it (the optical sensors);
 - ``joint_offset`` 0.1 rad: each trial draws every joint's origin error from U(-0.1, 0.1),
   so the encoders and the kinematics disagree as on an uncalibrated hand;
-- ``friction_range`` 0.4: each trial scales every friction coefficient by U(0.6, 1.4). The
-  paper writes "friction coefficient (1-40)" without a unit; we read it as up to 40 %;
+- ``friction_range`` 0.4: each trial scales every friction coefficient by U(0.6, 1.4);
 - ``perturbation_force`` 1 N, ``perturbation_prob`` 0.1: in each control period, with that
   probability, a force of that magnitude in a uniformly random direction pushes the object's
-  centre of mass for the period (the paper trains "with perturbation forces (1 N)" and says
-  no more; occasional pushes are our reading).
+  centre of mass for the period.
+
+The values and our readings of what the paper leaves open live in
+:class:`rxr_bench.transfer.SimToRealLimits`, which training for transfer shares.
 
 The ``sim`` target is the same loop with every limit off: the plain-simulation column that
 the sim-to-real gap is measured against. Trials are consecutive, each homing to the object's
@@ -28,12 +29,11 @@ falls ``DROP_MARGIN`` below its start (the task's drop rule).
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 
 import numpy as np
 
 from rxr_bench.build import build_simulator
-from rxr_bench.errors import UsageError
 from rxr_bench.grasp import DROP_MARGIN
 from rxr_bench.hardware import (
     HandReading,
@@ -43,56 +43,9 @@ from rxr_bench.hardware import (
     TrialResult,
 )
 from rxr_bench.plugins import get_registry
-from rxr_bench.simulator import PhysicsParams, Simulator
+from rxr_bench.simulator import Simulator
 from rxr_bench.task import twist_about_z
-
-
-@dataclass(frozen=True)
-class Limits:
-    """The stand-in's sim-to-real settings (0 turns a limit or a randomisation off)."""
-
-    latency: float = 0.05
-    velocity_limit: float = 0.6
-    torque_limit: float = 0.5
-    touch_threshold: float = 1.0
-    joint_offset: float = 0.1
-    friction_range: float = 0.4
-    perturbation_force: float = 1.0
-    perturbation_prob: float = 0.1
-    seed: int = 0
-
-    def validate(self) -> None:
-        for name, value in asdict(self).items():
-            if name != "seed" and not (math.isfinite(value) and value >= 0):
-                raise UsageError(f"sim2real option {name} must be >= 0, got {value}")
-        if self.friction_range >= 1:
-            raise UsageError(f"friction_range must be below 1, got {self.friction_range}")
-        if self.perturbation_prob > 1:
-            raise UsageError(f"perturbation_prob must be within 0..1, got {self.perturbation_prob}")
-
-    def physics(self, rng: np.random.Generator, n_joints: int) -> PhysicsParams:
-        """One trial's physics: the fixed limits and this trial's random draws."""
-        offsets = rng.uniform(-self.joint_offset, self.joint_offset, n_joints)
-        friction = rng.uniform(1 - self.friction_range, 1 + self.friction_range)
-        return PhysicsParams(
-            friction_scale=float(friction),
-            joint_offsets=tuple(float(o) for o in offsets) if self.joint_offset else (),
-            torque_limit=self.torque_limit or None,
-            velocity_limit=self.velocity_limit or math.inf,
-            latency=self.latency,
-        )
-
-
-NO_LIMITS = Limits(
-    latency=0.0,
-    velocity_limit=0.0,
-    torque_limit=0.0,
-    touch_threshold=0.0,
-    joint_offset=0.0,
-    friction_range=0.0,
-    perturbation_force=0.0,
-    perturbation_prob=0.0,
-)
+from rxr_bench.transfer import NO_LIMITS, SimToRealLimits
 
 
 class SimulatedMonitor(TrialMonitor):
@@ -130,7 +83,7 @@ class SimulatedHand(HardwareTarget):
 
     realtime = False
 
-    def __init__(self, context: TargetContext, name: str, limits: Limits) -> None:
+    def __init__(self, context: TargetContext, name: str, limits: SimToRealLimits) -> None:
         super().__init__(context.hand)
         limits.validate()
         self.name = name
@@ -170,11 +123,7 @@ class SimulatedHand(HardwareTarget):
 
     def advance(self, setpoint: np.ndarray) -> HandReading:
         assert self.sim is not None and self.state is not None, "home() first"
-        forces = None
-        if self.limits.perturbation_force and self.rng.random() < self.limits.perturbation_prob:
-            direction = self.rng.normal(size=3)
-            direction /= np.linalg.norm(direction)
-            forces = (self.limits.perturbation_force * direction)[None, None]
+        forces = self.limits.draw_pushes(self.rng, 1)
         result = self.sim.step(self.state, np.asarray(setpoint)[None, None], forces=forces)
         self.steps += 1
         if result.diverged[0]:
@@ -213,7 +162,7 @@ class SimulatedHand(HardwareTarget):
 
 def sim2real(context: TargetContext, **options: object) -> SimulatedHand:
     """The ``sim2real`` target: the paper's limits unless options say otherwise."""
-    return SimulatedHand(context, "sim2real", Limits(**options))  # type: ignore[arg-type]
+    return SimulatedHand(context, "sim2real", SimToRealLimits(**options))  # type: ignore[arg-type]
 
 
 def plain_sim(context: TargetContext) -> SimulatedHand:

@@ -48,10 +48,9 @@ class MujocoSimulator(Simulator):
         super().__init__(geometry, hand, params)
         self.xml = build_mjcf(hand, geometry, self.grasp.object_pos)
         self.model = mujoco.MjModel.from_xml_string(self.xml)
-        self.model.geom_friction[:, 0] *= self.params.friction_scale
-        if self.params.torque_limit is not None:
-            limit = self.params.torque_limit
-            self.model.actuator_forcerange[:] = np.array([-limit, limit])
+        self._friction = self.model.geom_friction[:, 0].copy()
+        self._forcerange = self.model.actuator_forcerange.copy()
+        self._apply_model_limits()
         self._apply_gravity()
         # Sensors are only read by readout(), which switches them on for its mj_forward;
         # computing them on every physics step of a rollout would cost ~15% for nothing.
@@ -82,6 +81,12 @@ class MujocoSimulator(Simulator):
     def _apply_gravity(self) -> None:
         if hasattr(self, "model"):
             self.model.opt.gravity[:] = (0.0, 0.0, self.params.gravity)
+
+    def _apply_model_limits(self) -> None:
+        self.model.geom_friction[:, 0] = self._friction * self.params.friction_scale
+        limit = self.params.torque_limit
+        forcerange = self._forcerange if limit is None else np.array([-limit, limit])
+        self.model.actuator_forcerange[:] = forcerange
 
     def close(self) -> None:
         self.pool.close()

@@ -106,6 +106,7 @@ class _World:
         self.object_id = p.loadURDF(config.object_urdf, flags=flags, physicsClientId=cid)
         self.joints = list(range(NJ))
         friction = hand.friction * params.friction_scale
+        self.friction = friction
         # Per-link and per-body settings go in separate calls: changeDynamics silently ignores
         # a whole call that mixes body-only keys (damping, activation) with a link index.
         for body, links in ((self.hand_id, self.joints), (self.object_id, [])):
@@ -141,6 +142,19 @@ class _World:
         self.set_gravity(params.gravity)
         self.offsets = params.offsets(hand)
         self.limit = params.torque_limit if params.torque_limit is not None else hand.torque_limit
+
+    def set_limits(self, torque_limit: float | None, friction_scale: float) -> None:
+        """The transfer curriculum's torque limit and friction (changes only)."""
+        hand = self.config.hand
+        self.limit = torque_limit if torque_limit is not None else hand.torque_limit
+        friction = hand.friction * friction_scale
+        if friction != self.friction:
+            for body, links in ((self.hand_id, self.joints), (self.object_id, [])):
+                for link in [-1, *links]:
+                    self.p.changeDynamics(
+                        body, link, lateralFriction=friction, physicsClientId=self.client
+                    )
+            self.friction = friction
 
     def set_gravity(self, gravity: float) -> None:
         if gravity != self.gravity:
@@ -289,9 +303,10 @@ def _worker_init(config: _WorldConfig) -> None:
 
 
 def _worker_run(args: tuple) -> list[tuple[np.ndarray, tuple[np.ndarray, np.ndarray] | None]]:
-    states, profiles, targets, record, gravity, forces = args
+    states, profiles, targets, record, (gravity, limit, friction), forces = args
     assert _WORKER is not None
     _WORKER.set_gravity(gravity)
+    _WORKER.set_limits(limit, friction)
     pushes = [None] * len(states) if forces is None else list(forces)
     return [
         _WORKER.run(s, prof, tgt, record, f)
@@ -330,6 +345,9 @@ class PybulletSimulator(Simulator):
     def _apply_gravity(self) -> None:
         if hasattr(self, "world"):
             self.world.set_gravity(self.params.gravity)
+
+    def _apply_model_limits(self) -> None:
+        self.world.set_limits(self.params.torque_limit, self.params.friction_scale)
 
     def _executor(self) -> ProcessPoolExecutor:
         if self._pool is None:
@@ -407,7 +425,7 @@ class PybulletSimulator(Simulator):
                     profile[c],
                     targets[c],
                     record_substeps,
-                    self.params.gravity,
+                    (self.params.gravity, self.params.torque_limit, self.params.friction_scale),
                     None if forces is None else forces[c],
                 )
                 for c in chunks

@@ -8,7 +8,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from rxr_bench import hookimpl
-from rxr_bench.specs import TaskSpec
+from rxr_bench.specs import Option, TaskSpec
 
 
 @hookimpl
@@ -19,6 +19,10 @@ def register_tasks(register: Callable[[TaskSpec], None]) -> None:
             description="Finger-gaiting: rotate the object about the hand's z axis",
             factory="rxr_bench_plugins.tasks.gait:Gait",
             version="2",
+            options=(
+                Option("target_speed", float, 0.0, "rad/s the reward tracks (0 = maximise)"),
+                Option("transfer", bool, False, "train with the real hand's limits (curriculum)"),
+            ),
         )
     )
     register(

@@ -36,6 +36,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from rxr_bench.errors import UsageError
+from rxr_bench.hand import HAND
 from rxr_bench.simulator import Readout
 from rxr_bench.task import DROP_PENALTY, MIN_TIPS_FOR_GRASP, EpisodeVars, Task
 
@@ -59,10 +61,33 @@ EPISODE_STEPS = 100
 """10 s at 10 Hz: long enough for about half a revolution at the real hand's speed."""
 
 
+MAX_TARGET_SPEED = ROTATION_CLIP / HAND.control_dt
+"""Fastest trackable target speed (rad/s): the rotation term's clip per control step."""
+
+
 class Gait(Task):
+    """Options (both off by default, the benchmark's task):
+
+    - ``target_speed`` (rad/s): the paper's change for the real hand, "maintain a desired
+      velocity instead of maximising": the rotation term becomes ``target - |w - target|``
+      (``w`` the clipped rotation rate), equal to the maximising term up to the target and
+      falling beyond it;
+    - ``transfer``: train for transfer, the real hand's limits (and the tracking, when a
+      target speed is set) switched on one after another (:mod:`rxr_bench.transfer`).
+    """
+
     name = "gait"
     version = "2"
     episode_steps = EPISODE_STEPS
+
+    def __init__(self, target_speed: float = 0.0, transfer: bool = False) -> None:
+        if not 0.0 <= target_speed <= MAX_TARGET_SPEED:
+            raise UsageError(
+                f"gait target_speed must be within 0..{MAX_TARGET_SPEED:g} rad/s (0 = "
+                f"maximise), got {target_speed}"
+            )
+        self.target_speed = float(target_speed)
+        self.transfer = bool(transfer)
 
     def drop_reward(self, episodes: EpisodeVars) -> np.ndarray:
         remaining = np.maximum(self.episode_steps - episodes.steps - 1, 0)
@@ -76,7 +101,9 @@ class Gait(Task):
         error: np.ndarray,
         dt: float,
     ) -> tuple[np.ndarray, np.ndarray]:
-        rotation = W_ROTATION * np.clip(turn, -ROTATION_CLIP, ROTATION_CLIP) / dt
+        rate = np.clip(turn, -ROTATION_CLIP, ROTATION_CLIP) / dt
+        target = episodes.speed_target
+        rotation = W_ROTATION * np.where(target > 0, target - np.abs(rate - target), rate)
         held = readout.tip_contact.sum(axis=-1) >= MIN_TIPS_FOR_GRASP
         speed = np.linalg.norm(np.nan_to_num(readout.object_linvel), axis=-1)
         drift = np.linalg.norm(np.nan_to_num(readout.object_pos - episodes.initial_pos), axis=-1)
