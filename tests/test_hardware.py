@@ -3,6 +3,7 @@ columns, and the real-hand target against an emulated XM430 bus through the real
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
@@ -108,11 +109,14 @@ def test_hardware_targets_refuse_tasks_whose_policy_needs_the_object_pose() -> N
 
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A gait smoke run trained for transfer (the workflow the targets are for)."""
     cache = tmp_path_factory.mktemp("cache")
     previous = os.environ.get("RXR_BENCH_CACHE")
     os.environ["RXR_BENCH_CACHE"] = str(cache)
     try:
-        request = RunRequest(method="fi", task="gait", object="cube")
+        request = RunRequest(
+            method="fi", task="gait", object="cube", task_options={"transfer": True}
+        )
         resolved = resolve_run(get_registry(), request)
         directory = tmp_path_factory.mktemp("runs") / "fi-smoke"
         run = Run.create(resolved, get_budget("smoke"), directory, progress=False, log=False)
@@ -123,6 +127,18 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         else:
             os.environ["RXR_BENCH_CACHE"] = previous
     return directory
+
+
+def test_a_transfer_run_records_its_task_options_and_evaluates_on_plain_physics(
+    smoke_run: Path,
+) -> None:
+    config = json.loads((smoke_run / "config.json").read_text())
+    assert config["request"]["task_options"] == {"transfer": True}
+    written = json.loads((smoke_run / "evaluation.json").read_text())
+    run = Run(smoke_run, progress=False, log=False)
+    assert written == run.evaluate_checkpoint()  # evaluate rebuilds the task with its options
+    with pytest.raises(UsageError, match="no option 'transfr'"):
+        resolve_run(get_registry(), RunRequest("fi", "gait", "cube", task_options={"transfr": 1}))
 
 
 def test_evaluate_on_sim2real_prints_the_table_and_the_leaderboard_shows_the_gap(
@@ -158,6 +174,7 @@ def test_evaluate_on_sim2real_prints_the_table_and_the_leaderboard_shows_the_gap
         ("revolutions on hardware targets", "mean_speed"),
     }
     speed = tables[("revolutions on hardware targets", "mean_speed")]
+    assert speed["task_version"] == 'gait v2 {"transfer": true}'
     assert speed["methods"] == ["fi · sim", "fi · sim2real", "fi · sim2real gap"]
     cells = speed["rows"][0]["cells"]
     sim = json.loads((smoke_run / "targets" / "sim-revolutions.json").read_text())
@@ -225,6 +242,13 @@ class HalfTouch(TouchSource):
         return np.array([0.5, 1.5, 0.0, 2.0, 0.9])
 
 
+class Shown(io.StringIO):
+    """What the target printed for the operator."""
+
+    def __contains__(self, text: object) -> bool:
+        return str(text) in self.getvalue()
+
+
 def _torque_off(bus: EmulatedBus) -> bool:
     """Whether every servo's torque is off, once the bus has taken the last packet (the
     emulator serves in its own thread, and a sync write has no reply to wait for)."""
@@ -234,20 +258,12 @@ def _torque_off(bus: EmulatedBus) -> bool:
     return not any(bus.torque().values())
 
 
-def _hand(port: str, joint_map: Path, tracker: str, **options) -> tuple[DynamixelHand, list]:
+def _hand(port: str, joint_map: Path, tracker: str, **options) -> tuple[DynamixelHand, Shown]:
     read_fd, write_fd = os.pipe()
     stdin = os.fdopen(read_fd, "r")
     with os.fdopen(write_fd, "w") as placements:  # the operator presses Enter to place
         placements.write("\n" * 4)
-    out: list[str] = []
-
-    class Out:
-        def write(self, text: str) -> None:
-            out.append(text)
-
-        def flush(self) -> None:
-            pass
-
+    out = Shown()
     hand = DynamixelHand(
         TargetContext("mujoco", "cube", "gait"),
         port=port,
@@ -255,7 +271,7 @@ def _hand(port: str, joint_map: Path, tracker: str, **options) -> tuple[Dynamixe
         homing_speed=6.0,
         tracker=tracker,
         stdin=stdin,
-        stdout=Out(),  # type: ignore[arg-type]
+        stdout=out,
         **options,
     )
     return hand, out
@@ -382,16 +398,8 @@ def test_the_operator_marks_the_drop_and_counts_revolutions() -> None:
     read_fd, write_fd = os.pipe()
     stdin = os.fdopen(read_fd, "r")
     writer = os.fdopen(write_fd, "w")
-    shown: list[str] = []
-
-    class Out:
-        def write(self, text: str) -> None:
-            shown.append(text)
-
-        def flush(self) -> None:
-            pass
-
-    monitor = OperatorMonitor(stdin, Out())  # type: ignore[arg-type]
+    shown = Shown()
+    monitor = OperatorMonitor(stdin, shown)
     reading = HandReading(0.0, np.zeros(15), np.zeros(15), np.zeros(5, dtype=bool))
     monitor.begin(0)
     assert monitor.update(reading) is False
@@ -401,4 +409,4 @@ def test_the_operator_marks_the_drop_and_counts_revolutions() -> None:
     result = monitor.finish(0, steps=12, seconds=1.1)
     assert result.revolutions == 3 and result.dropped and math.isnan(result.rotation)
     assert result.speed == pytest.approx(6 * math.pi / 1.1)
-    assert any("'three' is not a whole number" in s for s in shown)
+    assert "'three' is not a whole number" in shown

@@ -259,3 +259,55 @@ def test_physics_parameters_reach_the_engine(backend: str) -> None:
     finally:
         sim.close()
         nominal.close()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_push_on_the_object_moves_it_and_no_push_changes_nothing(sims, backend: str) -> None:
+    """A free sphere without gravity: a 0.05 N push along +x for one period (0.1 s) moves it
+    by F t² / 2m, zero forces give the unpushed states bit for bit, bad shapes are refused."""
+    sim = sims(backend, "sphere")
+    start = sim.readout(sim.initial_state())
+    q_open = sim.grasp.q_open
+    free = sim.make_state(q_open, start.object_pos[0], start.object_quat[0])[None]
+    hold = q_open[None, None]
+    mass, _ = sim.object_inertia()
+    try:
+        sim.set_gravity(0.0)
+        plain = sim.step(free, hold).states
+        zero = sim.step(free, hold, forces=np.zeros((1, 1, 3))).states
+        pushed = sim.step(free, hold, forces=np.array([[[0.05, 0.0, 0.0]]])).states
+    finally:
+        sim.set_gravity(-9.81)
+    assert np.array_equal(plain, zero)
+    moved = sim.object_pose(pushed)[0][0, 0] - sim.object_pose(plain)[0][0, 0]
+    assert moved[0] == pytest.approx(0.05 * 0.1**2 / (2 * mass), rel=0.05)
+    assert np.abs(moved[1:]).max() < 1e-6
+    with pytest.raises(UsageError, match=r"forces must be finite with shape \(1, 1, 3\)"):
+        sim.step(free, hold, forces=np.zeros((1, 3)))
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_torque_limit_and_friction_change_at_run_time_as_if_built_with_them(
+    backend: str,
+) -> None:
+    registry = get_registry()
+    built = build_simulator(
+        registry, backend, "cube", params=PhysicsParams(torque_limit=0.5, friction_scale=0.7)
+    )
+    changed = build_simulator(registry, backend, "cube")
+    try:
+        states = np.repeat(changed.initial_state()[None], 2, axis=0)
+        actions = changed.readout(states).setpoint[:, None] + np.random.default_rng(3).normal(
+            0, 0.2, (2, 3, 15)
+        )
+        before = changed.step(states, actions).states
+        changed.set_model_limits(0.5, 0.7)
+        assert np.array_equal(
+            changed.step(states, actions).states, built.step(states, actions).states
+        )
+        assert not np.array_equal(before, built.step(states, actions).states)
+        changed.set_model_limits(None, 1.0)
+        assert np.array_equal(changed.step(states, actions).states, before)
+    finally:
+        built.close()
+        changed.close()

@@ -2,21 +2,16 @@
 
 from __future__ import annotations
 
-import json
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-from rxr_bench.budgets import get_budget
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
-from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.rotations import quat_from_axis_angle, quat_multiply
-from rxr_bench.runner import Run
 from rxr_bench.task import EpisodeVars
 from rxr_bench.torch_env import RxrTorchEnv
 from rxr_bench.transfer import STAGES, active_stages
@@ -116,20 +111,3 @@ def test_the_trainer_drives_the_curriculum_by_training_steps(sim) -> None:
     assert seen[-1] == STAGES  # 80 of 80
     assert [len(s) for s in seen] == sorted(len(s) for s in seen)
     batch.set_training_progress(None)
-
-
-def test_a_transfer_run_records_its_task_options_and_evaluates_on_plain_physics(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path / "cache"))
-    request = RunRequest(method="fi", task="gait", object="cube", task_options={"transfer": True})
-    run = Run.create(
-        resolve_run(get_registry(), request), get_budget("smoke"), tmp_path / "run", False, False
-    )
-    run.execute()
-    config = json.loads((tmp_path / "run" / "config.json").read_text())
-    assert config["request"]["task_options"] == {"transfer": True}
-    written = json.loads((tmp_path / "run" / "evaluation.json").read_text())
-    assert written == run.evaluate_checkpoint()  # evaluate rebuilds the task with its options
-    with pytest.raises(UsageError, match="no option 'transfr'"):
-        resolve_run(get_registry(), RunRequest("fi", "gait", "cube", task_options={"transfr": 1}))
