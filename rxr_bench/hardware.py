@@ -73,8 +73,10 @@ class TrialResult:
         rotation = self.rotation if math.isfinite(self.rotation) else 2 * math.pi * self.revolutions
         return rotation / self.seconds
 
-    def as_dict(self) -> dict[str, float | int | bool]:
-        return {**asdict(self), "speed": self.speed}
+    def as_dict(self) -> dict[str, float | int | bool | None]:
+        """JSON-ready: an unknown rotation is null."""
+        rotation = self.rotation if math.isfinite(self.rotation) else None
+        return {**asdict(self), "rotation": rotation, "speed": self.speed}
 
 
 class TrialMonitor(ABC):

@@ -140,7 +140,7 @@ def format_target_table(record: dict[str, Any]) -> str:
     ]
     for i, trial in enumerate(record["trials"], 1):
         lines.append(
-            f"  {i:>5}  {trial['revolutions']:>11}  {trial['rotation']:>14.3f}  "
+            f"  {i:>5}  {trial['revolutions']:>11}  {_angle(trial['rotation']):>14}  "
             f"{trial['seconds']:>8.1f}  {trial['speed']:>13.3f}  "
             f"{'yes' if trial['dropped'] else 'no'}"
         )
@@ -151,3 +151,7 @@ def format_target_table(record: dict[str, Any]) -> str:
             f"{metrics['mean_speed']:.3f} rad/s, drops {metrics['drops']:g}/{len(record['trials'])}"
         )
     return "\n".join(lines)
+
+
+def _angle(rotation: float | None) -> str:
+    return "-" if rotation is None else f"{rotation:.3f}"

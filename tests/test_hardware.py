@@ -410,3 +410,29 @@ def test_the_operator_marks_the_drop_and_counts_revolutions() -> None:
     assert result.revolutions == 3 and result.dropped and math.isnan(result.rotation)
     assert result.speed == pytest.approx(6 * math.pi / 1.1)
     assert "'three' is not a whole number" in shown
+
+
+def test_evaluate_on_the_real_hand_target_through_the_cli(
+    smoke_run: Path, joint_map: Path, monkeypatch: pytest.MonkeyPatch, capsys
+) -> None:
+    """The operator's keys (place, drop, 0 revolutions) come down a pipe as from a terminal."""
+    from rxr_bench.cli import main
+
+    read_fd, write_fd = os.pipe()
+    with os.fdopen(write_fd, "w") as keys:
+        keys.write("\n\n0\n")
+    monkeypatch.setattr("sys.stdin", os.fdopen(read_fd, "r"))
+    with EmulatedBus(IDS, velocity_limit=6.0) as bus:
+        code = main(
+            ["evaluate", str(smoke_run), "--target", "dynamixel",
+             "--target-option", f"port={bus.port}", "--target-option", f"joint_map={joint_map}",
+             "--target-option", "homing_speed=6", "--trials", "1", "--trial-seconds", "1"]
+        )  # fmt: skip
+        assert _torque_off(bus)
+    assert code == 0
+    out = capsys.readouterr().out
+    assert "place the cube between the open fingers" in out and "torque off" in out
+    assert "revolutions on dynamixel: fi / gait / cube" in out
+    stored = json.loads((smoke_run / "targets" / "dynamixel-revolutions.json").read_text())
+    assert stored["complete"] and stored["target"]["servo_ids"] == IDS
+    assert stored["trials"][0]["rotation"] is None and stored["trials"][0]["revolutions"] == 0
