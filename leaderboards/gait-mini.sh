@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Reproduces leaderboards/gait-mini.md and gait-mini.json: gait on cube and U, methods rxr_ipt,
 # rxr, sgs and fi, seeds 0-2, budget mini, MuJoCo, as one sweep (two runs at a time, one
-# simulator thread each) on a 2-core machine; about an hour. Interrupt it at any time and run
+# simulator thread each) on a 2-core machine, then every run on the sim and sim2real hardware
+# targets; about an hour and a quarter. Interrupt it at any time and run
 # it again: complete runs are kept, interrupted ones resume from their last checkpoint.
 #
 #   python3 dev.py test >/dev/null || true   # or `python3 dev.py run`: sets up .venv
@@ -13,6 +14,16 @@ RUNS=leaderboards/runs/gait-mini-sweep
 
 "$BIN" sweep --methods rxr_ipt,rxr,sgs,fi --tasks gait --objects cube,U --seeds 0-2 \
   --budget mini --workers 2 --threads 1 --out "$RUNS"
+
+# Every run on the hardware targets sim (no limits) and sim2real (the paper's limits): the
+# revolutions protocol, stored in RUN/targets/; two at a time, skipping finished ones.
+for run in "$RUNS"/*/; do
+  for target in sim sim2real; do
+    if ! grep -qs '"complete": true' "$run/targets/$target-revolutions.json"; then
+      printf '%s\0%s\0' "$run" "$target"
+    fi
+  done
+done | xargs -0 -n 2 -P 2 sh -c '"$0" evaluate "$1" --target "$2" > /dev/null' "$BIN"
 
 "$BIN" leaderboard "$RUNS" --methods rxr_ipt,rxr,sgs,fi --out leaderboards/gait-mini.md
 "$BIN" leaderboard "$RUNS" --methods rxr_ipt,rxr,sgs,fi --format json \

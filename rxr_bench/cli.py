@@ -124,6 +124,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             task_options={k: v for k, v in parsed.items() if v != defaults[k]},
         )
         resolved = resolve_run(get_registry(), request)
+        from rxr_bench.envs import load_task
+
+        load_task(args.task, request.task_options)  # option values the task refuses
         budget = override(get_budget(args.budget), args.set)
         if args.dry_run:
             plan = {

@@ -139,6 +139,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         overrides=tuple(args.set),
         threads=args.threads,
         retries=args.retries,
+        task_options=tuple(args.task_option),
     )
     total = len(spec.cells())
     bar = None
@@ -334,6 +335,13 @@ def add_parsers(sub) -> None:
         help="runs at a time (default: half the CPUs)",
     )
     sweep.add_argument("--threads", type=int, default=1, help="simulator threads per run")
+    sweep.add_argument(
+        "--task-option",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="task option for every run, repeatable (e.g. transfer=true)",
+    )
     sweep.add_argument("--retries", type=int, default=1, help="retries of a failed run")
     sweep.add_argument("--address", help="Ray cluster address (default: a local Ray)")
     sweep.add_argument("--gpus", type=float, default=0.0, help="GPUs per run on Ray")

@@ -26,6 +26,8 @@ from typing import Any
 
 from rxr_bench.atomic import write_text
 from rxr_bench.budgets import get_budget, override
+from rxr_bench.build import parse_options
+from rxr_bench.envs import load_task
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.resolve import RunRequest, resolve_run
@@ -58,12 +60,15 @@ class SweepSpec:
     overrides: tuple[str, ...] = ()
     threads: int = 1
     retries: int = 1
+    task_options: tuple[str, ...] = ()
+    """``KEY=VALUE`` task options every cell runs with (``--task-option``)."""
 
     def budget_values(self) -> dict[str, Any]:
         return override(get_budget(self.budget), list(self.overrides)).as_dict()
 
     def directory(self, cell: Cell) -> Path:
-        return self.out / f"{cell.name}-{self.budget_values()['name']}"
+        options = "".join(f"-{pair.replace('=', '_')}" for pair in self.task_options)
+        return self.out / f"{cell.name}-{self.budget_values()['name']}{options}"
 
     def cells(self) -> list[Cell]:
         return [
@@ -111,10 +116,12 @@ def validate(spec: SweepSpec) -> None:
     override(get_budget(spec.budget), list(spec.overrides))  # raises on a bad budget or field
     registry = get_registry()
     for cell in spec.cells():
-        resolved = resolve_run(
-            registry, RunRequest(cell.method, cell.task, cell.object, cell.simulator, cell.seed)
+        options = parse_options(registry.get("task", cell.task), list(spec.task_options))
+        request = RunRequest(
+            cell.method, cell.task, cell.object, cell.simulator, cell.seed, task_options=options
         )
-        resolved.require_built()
+        resolve_run(registry, request).require_built()
+        load_task(cell.task, options)  # option values the task itself refuses
 
 
 def _status(directory: Path) -> str | None:
@@ -131,6 +138,7 @@ def cell_command(spec: SweepSpec, cell: Cell, directory: Path) -> list[str]:
     if (directory / "config.json").exists():
         return [*base, "--resume", str(directory), *tail]
     sets = [x for pair in spec.overrides for x in ("--set", pair)]
+    sets += [x for pair in spec.task_options for x in ("--task-option", pair)]
     return [
         *base,
         "--method",

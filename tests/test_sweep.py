@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 from rxr_bench.cli import main
-from rxr_bench.sweep import parse_seeds
+from rxr_bench.sweep import SweepSpec, cell_command, parse_seeds
 from tests.conftest import PACKAGES, SCRIPTS, pip_install_target
 
 
@@ -123,4 +123,23 @@ def test_bad_grids_are_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert "did you mean 'rxr'" in capsys.readouterr().err
     assert main(_sweep(tmp_path, seeds="3-1")) == 2
     assert main(_sweep(tmp_path, "--set", "bogus=1")) == 2
+    assert not (tmp_path / "sweep.json").exists()
+
+
+def test_task_options_reach_every_cell_and_bad_ones_stop_the_grid(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    spec = SweepSpec(
+        methods=("fi",), tasks=("gait",), objects=("cube",), seeds=(0,), budget="smoke",
+        out=tmp_path, task_options=("transfer=true",),
+    )  # fmt: skip
+    [cell] = spec.cells()
+    directory = spec.directory(cell)
+    assert directory.name == "fi-gait-cube-mujoco-s0-smoke-transfer_true"
+    command = cell_command(spec, cell, directory)
+    assert command[command.index("--task-option") + 1] == "transfer=true"
+    assert main(_sweep(tmp_path, "--task-option", "transfr=true")) == 2
+    assert "no option 'transfr'" in capsys.readouterr().err
+    assert main(_sweep(tmp_path, "--task-option", "target_speed=9")) == 2
+    assert "target_speed must be within" in capsys.readouterr().err
     assert not (tmp_path / "sweep.json").exists()

@@ -111,3 +111,19 @@ def test_the_trainer_drives_the_curriculum_by_training_steps(sim) -> None:
     assert seen[-1] == STAGES  # 80 of 80
     assert [len(s) for s in seen] == sorted(len(s) for s in seen)
     batch.set_training_progress(None)
+
+
+def test_run_refuses_bad_task_options_before_making_a_run_directory(
+    tmp_path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from rxr_bench.cli import main
+
+    out = tmp_path / "run"
+    base = ["run", "--method", "fi", "--object", "cube", "--budget", "smoke", "--out", str(out)]
+    assert main([*base, "--task", "gait", "--task-option", "target_speed=9"]) == 2
+    assert "target_speed must be within" in capsys.readouterr().err
+    assert main([*base, "--task", "g2r", "--task-option", "transfer=true"]) == 2
+    assert "task 'g2r' has no option 'transfer'" in capsys.readouterr().err
+    assert main([*base, "--task", "gait", "--task-option", "transfer=maybe"]) == 2
+    assert "expects true/false" in capsys.readouterr().err
+    assert not out.exists()
