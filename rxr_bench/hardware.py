@@ -29,13 +29,12 @@ from typing import Any
 
 import numpy as np
 
-from rxr_bench.errors import HardwareError, UsageError
+from rxr_bench.errors import UsageError
 from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.task import ACTION_SCALE, Task
+from rxr_bench.transfer import SimToRealLimits
 
-__all__ = ["HardwareError"]  # re-exported: targets raise it from here
-
-TOUCH_THRESHOLD = 1.0
+TOUCH_THRESHOLD = SimToRealLimits.touch_threshold
 """Newtons: the real hand's fingertips ignore touch below this (paper sec. 6.2)."""
 
 

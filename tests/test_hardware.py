@@ -15,10 +15,9 @@ import pytest
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import load_task
-from rxr_bench.errors import UsageError
+from rxr_bench.errors import HardwareError, UsageError
 from rxr_bench.hardware import (
     HandReading,
-    HardwareError,
     TargetContext,
     TouchSource,
     TrialMonitor,

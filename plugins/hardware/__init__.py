@@ -3,21 +3,28 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import fields
 
 from rxr_bench import hookimpl
 from rxr_bench.specs import HardwareTargetSpec, Option
+from rxr_bench.transfer import SimToRealLimits
 
-SIM2REAL_OPTIONS = (
-    Option("latency", float, 0.05, "actuation latency (s), paper: 0.05"),
-    Option("velocity_limit", float, 0.6, "joint velocity limit (rad/s; 0 = none), paper: 0.6"),
-    Option("torque_limit", float, 0.5, "joint torque limit (N·m; 0 = the hand's), paper: 0.5"),
-    Option("touch_threshold", float, 1.0, "touch ignored below this force (N), paper: 1"),
-    Option("joint_offset", float, 0.1, "joint origin error drawn from +-this (rad), paper: 0.1"),
-    Option("friction_range", float, 0.4, "friction scaled by U(1-r, 1+r) per trial"),
-    Option("perturbation_force", float, 1.0, "random push on the object (N), paper: 1"),
-    Option("perturbation_prob", float, 0.1, "chance of a push in each control period"),
-    Option("seed", int, 0, "seed of the per-trial random draws"),
+SIM2REAL_HELP = {
+    "latency": "actuation latency (s), paper: 0.05",
+    "velocity_limit": "joint velocity limit (rad/s; 0 = none), paper: 0.6",
+    "torque_limit": "joint torque limit (N·m; 0 = the hand's), paper: 0.5",
+    "touch_threshold": "touch ignored below this force (N), paper: 1",
+    "joint_offset": "joint origin error drawn from +-this per trial (rad), paper: 0.1",
+    "friction_range": "friction scaled by U(1-r, 1+r) per trial",
+    "perturbation_force": "random push on the object (N), paper: 1",
+    "perturbation_prob": "chance of a push in each control period",
+    "seed": "seed of the per-trial random draws",
+}
+SIM2REAL_OPTIONS = tuple(
+    Option(f.name, type(f.default), f.default, SIM2REAL_HELP[f.name])
+    for f in fields(SimToRealLimits)
 )
+"""The stand-in's options: the fields of SimToRealLimits, with their defaults."""
 
 DYNAMIXEL_OPTIONS = (
     Option("port", str, "", "serial port of the servo bus, e.g. /dev/ttyUSB0 (required)"),

@@ -33,12 +33,11 @@ from typing import IO, Any
 
 import numpy as np
 
-from rxr_bench.errors import UsageError
+from rxr_bench.errors import HardwareError, UsageError
 from rxr_bench.grasp import design_grasp
 from rxr_bench.hardware import (
     TOUCH_THRESHOLD,
     HandReading,
-    HardwareError,
     HardwareTarget,
     TargetContext,
     TouchSource,
