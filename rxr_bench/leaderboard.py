@@ -195,6 +195,8 @@ def _target_rows(run: RunRecord, common: dict[str, Any], method_versions: str) -
         settings = json.dumps(record["target"].get("options", {}), sort_keys=True)
         base = {
             **common,
+            # the commit that made the number: the target evaluation's, not the training's
+            "commit": str(record.get("git_commit", "unknown"))[:12],
             "protocol": f"{protocol['name']} on hardware targets",
             "protocol_version": protocol["version"],
             "lower_is_better": False,

@@ -31,6 +31,14 @@ def test_the_manifest_lists_tables_and_the_script_makes_them() -> None:
         summary = json.loads((ROOT / runs / "sweep.json").read_text())
         assert summary["cells"] == len(summary["finished"])
         assert {c["status"] for c in summary["finished"]} == {"complete"}
+        # every run evaluated on each listed hardware target, by the script's loop
+        assert f"for target in {' '.join(entry['targets'])}; do" in script
+        assert 'evaluate "$1" --target "$2"' in script
+        for cell in summary["finished"]:
+            for target in entry["targets"]:
+                stored = Path(cell["directory"]).name, f"{target}-revolutions.json"
+                record = json.loads((ROOT / runs / stored[0] / "targets" / stored[1]).read_text())
+                assert record["complete"] and not record["git_commit"].endswith("+dirty")
 
 
 @pytest.mark.parametrize("entry", MANIFEST, ids=[e["file"] for e in MANIFEST])
