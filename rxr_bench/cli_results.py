@@ -271,10 +271,12 @@ def add_parsers(sub) -> None:
 
     evaluate = sub.add_parser(
         "evaluate",
-        help="evaluate a run's checkpoint with every protocol on the evaluation set",
+        help="evaluate a run's checkpoint on the evaluation set, or on a hardware target",
         description="Load a run directory's checkpoint and evaluate it on the fixed "
         "evaluation set of its task, object, simulator and budget. Deterministic: the same "
-        "checkpoint always gives the same numbers.",
+        "checkpoint always gives the same numbers. With --target, run the revolutions "
+        "protocol closed loop on a hardware target instead (sim, sim2real, dynamixel) and "
+        "store it in RUN/targets/.",
     )
     evaluate.add_argument("run", metavar="RUN", help="run directory")
     evaluate.add_argument("--write", action="store_true", help="rewrite its evaluation.json")
