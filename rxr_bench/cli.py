@@ -91,9 +91,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.threads < 1:
         raise UsageError(f"--threads must be at least 1, got {args.threads}")
     from rxr_bench.budgets import get_budget, override
-    from rxr_bench.runner import Run, default_run_dir
 
     if args.resume:
+        from rxr_bench.runner import Run
+
         if args.method or args.task or args.object or args.out or args.set or args.task_option:
             raise UsageError("--resume takes the run's own configuration; give nothing else")
         run = Run(
@@ -146,6 +147,8 @@ def cmd_run(args: argparse.Namespace) -> int:
                 print(f"{'budget':<13} {budget.name} v{budget.version}")
             return 0
         resolved.require_built()
+        from rxr_bench.runner import Run, default_run_dir  # torch: after the checks
+
         directory = Path(args.out) if args.out else default_run_dir(request, budget)
         progress = not args.no_progress and sys.stderr.isatty()
         if args.record and not args.record.endswith(".mcap"):

@@ -57,14 +57,16 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
-    from rxr_bench.runner import Run
-
+    if not (Path(args.run) / "config.json").is_file():  # before importing torch
+        raise UsageError(f"{args.run} is not a run directory (no config.json)")
     if args.target is not None:
         return _evaluate_on_target(args)
     if args.protocol is not None or args.target_option or args.trials or args.trial_seconds:
         raise UsageError("--protocol, --target-option, --trials and --trial-seconds need --target")
     if args.record and not args.record.endswith(".mcap"):
         raise UsageError(f"--record needs a .mcap file name, got {args.record}")
+    from rxr_bench.runner import Run
+
     run = Run(Path(args.run), progress=False, log=False)
     evaluation = run.evaluate_checkpoint(Path(args.record) if args.record else None)
     if args.write:
@@ -228,9 +230,12 @@ def _formats(text: str) -> tuple[str, ...]:
     return formats
 
 
-def add_parsers(sub) -> None:
-    from rxr_bench.leaderboard import FORMATS
+LEADERBOARD_FORMATS = ("markdown", "csv", "html", "json")
+"""rxr_bench.leaderboard.FORMATS, spelled out so that building the parser (every command)
+does not import pandas and scipy; a test checks the two agree."""
 
+
+def add_parsers(sub) -> None:
     board = sub.add_parser(
         "leaderboard",
         help="aggregate run directories into leaderboard tables",
@@ -246,7 +251,9 @@ def add_parsers(sub) -> None:
         metavar="RUNS",
         help="run directories or folders holding them (default: runs)",
     )
-    board.add_argument("--format", default="markdown", choices=FORMATS, help="output format")
+    board.add_argument(
+        "--format", default="markdown", choices=LEADERBOARD_FORMATS, help="output format"
+    )
     board.add_argument("--budget", help="only runs of this budget")
     board.add_argument(
         "--methods",

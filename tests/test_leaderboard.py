@@ -179,3 +179,10 @@ def test_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixt
     with pytest.raises(SystemExit) as exit_info:
         main(["leaderboard", str(tmp_path), "--format", "xml"])
     assert exit_info.value.code == 2
+
+
+def test_the_command_line_offers_every_leaderboard_format() -> None:
+    from rxr_bench.cli_results import LEADERBOARD_FORMATS
+    from rxr_bench.leaderboard import FORMATS
+
+    assert LEADERBOARD_FORMATS == FORMATS

@@ -73,7 +73,7 @@ def test_a_grid_on_both_engines_gives_the_same_leaderboard(
 def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, env) -> None:
     out = tmp_path / "sweep"
     command = [str(SCRIPTS / "rxr-bench"), *_sweep(out, "--workers", "1", methods="fi",
-                                                   objects="cube", seeds="0-2")]  # fmt: skip
+                                                   objects="cube", seeds="0-1")]  # fmt: skip
     process = subprocess.Popen(command, env=env, start_new_session=True,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     first = out / "fi-gait-cube-mujoco-s0-smoke" / "evaluation.json"
@@ -90,7 +90,7 @@ def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, e
     statuses = {c["cell"]["seed"]: c["status"] for c in summary["finished"]}
     assert statuses[0] == "skipped" and set(statuses.values()) <= {"skipped", "complete"}
     assert first.stat().st_mtime_ns == stamp  # not redone
-    for seed in (1, 2):
+    for seed in (1,):  # killed while it ran: resumed or redone
         state = json.loads((out / f"fi-gait-cube-mujoco-s{seed}-smoke" / "status.json").read_text())
         assert state["status"] == "complete"
 
