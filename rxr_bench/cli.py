@@ -111,23 +111,17 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError(f"the following arguments are required: {', '.join(missing)}")
         if args.seed < 0:
             raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
-        from rxr_bench.build import parse_options
+        from rxr_bench.envs import parse_task_options
 
-        task_spec = get_registry().get("task", args.task)
-        parsed = parse_options(task_spec, args.task_option)
-        defaults = task_spec.defaults()
         request = RunRequest(
             method=args.method,
             task=args.task,
             object=args.object,
             simulator=args.simulator,
             seed=args.seed,
-            task_options={k: v for k, v in parsed.items() if v != defaults[k]},
+            task_options=parse_task_options(args.task, args.task_option),
         )
         resolved = resolve_run(get_registry(), request)
-        from rxr_bench.envs import load_task
-
-        load_task(args.task, request.task_options)  # option values the task refuses
         budget = override(get_budget(args.budget), args.set)
         if args.dry_run:
             plan = {

@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from rxr_bench.build import build_simulator
+from rxr_bench.build import build_simulator, parse_options
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.simulator import PhysicsParams, Readout, Simulator
@@ -44,15 +44,21 @@ class ResetSource(Protocol):
 def load_task(name: str, options: dict[str, Any] | None = None) -> Task:
     """The task ``name``, built with ``options`` (typed values of options it declares)."""
     spec = get_registry().get("task", name)
-    for key in options or {}:
-        try:
-            spec.option(key)
-        except KeyError as exc:
-            raise UsageError(str(exc).strip("'\"")) from None
+    spec.require_options(options or {})
     task = spec.load_factory()(**(options or {}))
     if not isinstance(task, Task):
         raise UsageError(f"task '{name}': factory returned {type(task).__name__}, not Task")
     return task
+
+
+def parse_task_options(name: str, pairs: list[str]) -> dict[str, Any]:
+    """``--task-option KEY=VALUE`` pairs as the typed options that differ from the task's
+    defaults, checked by building the task (so a value it refuses is a usage error now)."""
+    spec = get_registry().get("task", name)
+    defaults = spec.defaults()
+    options = {k: v for k, v in parse_options(spec, pairs).items() if v != defaults[k]}
+    load_task(name, options)
+    return options
 
 
 def build_parts(
@@ -100,8 +106,6 @@ class EpisodeBatch:
             if task.transfer
             else None
         )
-        self.training_progress: float | None = None
-        """Fraction of training done (set by the trainer); None outside training."""
         self.states = np.repeat(sim.initial_state()[None], n, axis=0)
         self.readout = self._sense(sim.readout(self.states))
         goals = self.task.goal_for(self.root_quat, np.random.default_rng(0), n)
@@ -109,7 +113,6 @@ class EpisodeBatch:
 
     def set_training_progress(self, progress: float | None) -> None:
         """Where training is (0..1), for the transfer curriculum; None outside training."""
-        self.training_progress = progress
         if self.transfer is not None:
             self.transfer.set_progress(progress)
 
@@ -117,9 +120,9 @@ class EpisodeBatch:
     def speed_target(self) -> float:
         """The rotation speed new episodes' rewards track (0 = maximise): the task's target
         speed, which training for transfer switches on at its curriculum stage."""
-        if self.transfer is not None and self.training_progress is not None:
-            return self.task.target_speed if self.transfer.tracking else 0.0
-        return self.task.target_speed
+        if self.transfer is None:
+            return self.task.target_speed
+        return self.transfer.speed_target(self.task.target_speed)
 
     def _sense(self, readout: Readout, index: np.ndarray | slice = slice(None)) -> Readout:
         return readout if self.transfer is None else self.transfer.sense(readout, index)
@@ -182,7 +185,7 @@ class EpisodeBatch:
             result = self.sim.step(self.states, targets[:, None])
         else:
             commanded = self.transfer.command(targets)[:, None]
-            result = self.sim.step(self.states, commanded, forces=self.transfer.pushes())
+            result = self.sim.step(self.states, commanded, forces=self.transfer.advance())
         states = result.states[:, 0]
         readout = self._sense(self.sim.readout(states))
         outcome = self.task.evaluate(

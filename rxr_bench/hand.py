@@ -110,6 +110,11 @@ class HandSpec:
         per_finger = [self.roll_range, self.flex1_range, self.flex2_range]
         return np.array(per_finger * self.n_fingers, dtype=float)
 
+    def clip_to_ranges(self, q: np.ndarray) -> np.ndarray:
+        """Joint positions or setpoints (..., n_joints) clipped to the joint ranges."""
+        ranges = self.joint_ranges
+        return np.clip(q, ranges[:, 0], ranges[:, 1])
+
     def finger_angle(self, finger: int) -> float:
         return 2.0 * math.pi * finger / self.n_fingers
 

@@ -67,10 +67,14 @@ class TrialResult:
     """Control steps run."""
 
     @property
+    def counted_rotation(self) -> float:
+        """The rotation (rad), or the whole revolutions' worth where it is unknown."""
+        return self.rotation if math.isfinite(self.rotation) else 2 * math.pi * self.revolutions
+
+    @property
     def speed(self) -> float:
         """Mean rotation speed while held (rad/s)."""
-        rotation = self.rotation if math.isfinite(self.rotation) else 2 * math.pi * self.revolutions
-        return rotation / self.seconds
+        return self.counted_rotation / self.seconds
 
     def as_dict(self) -> dict[str, float | int | bool | None]:
         """JSON-ready: an unknown rotation is null."""
@@ -160,16 +164,13 @@ def hardware_observation(task: Task, reading: HandReading) -> np.ndarray:
             "which a hand does not sense; hardware targets run tasks whose policy sees "
             "joints and touch alone (gait)"
         )
-    return np.concatenate([reading.q, reading.setpoint, reading.touch.astype(float)]).astype(
-        np.float32
-    )
+    return task.sensed_observation(reading.q, reading.setpoint, reading.touch).astype(np.float32)
 
 
 def next_setpoint(hand: HandSpec, setpoint: np.ndarray, action: np.ndarray) -> np.ndarray:
     """Training's action-to-setpoint map: a step of ``ACTION_SCALE * action``, clipped."""
     action = np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
-    ranges = hand.joint_ranges
-    return np.clip(setpoint + ACTION_SCALE * action, ranges[:, 0], ranges[:, 1])
+    return hand.clip_to_ranges(setpoint + ACTION_SCALE * action)
 
 
 def run_trial(
@@ -239,9 +240,7 @@ def revolution_summary(rotation: np.ndarray, seconds: np.ndarray) -> dict[str, f
 
 def summarise_trials(results: list[TrialResult]) -> dict[str, float]:
     """:func:`revolution_summary` of trial results (revolutions stand in for unknown angles)."""
-    rotation = np.array(
-        [r.rotation if math.isfinite(r.rotation) else 2 * math.pi * r.revolutions for r in results]
-    )
+    rotation = np.array([r.counted_rotation for r in results])
     summary = revolution_summary(rotation, np.array([r.seconds for r in results]))
     summary["median_revolutions"] = float(np.median([r.revolutions for r in results]))
     summary["drops"] = float(sum(r.dropped for r in results))

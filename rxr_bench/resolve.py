@@ -115,11 +115,7 @@ def resolve_run(registry: Registry, request: RunRequest) -> ResolvedRun:
         )
     if request.seed < 0:
         raise UsageError(f"seed must be a non-negative integer, got {request.seed}")
-    for key in request.task_options:
-        try:
-            task.spec.option(key)
-        except KeyError as exc:
-            raise UsageError(str(exc).strip("'\"")) from None
+    task.spec.require_options(request.task_options)
     return ResolvedRun(
         request=request,
         method=method,

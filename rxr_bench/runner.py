@@ -204,11 +204,16 @@ class Run:
         options = {"nthread": self.threads} if request.simulator == "mujoco" else None
         return build_simulator(get_registry(), request.simulator, request.object, options=options)
 
-    def load_net(self, task, sim) -> ActorCritic:
-        """The actor-critic of the run's latest checkpoint (loaded with weights_only)."""
-        config = self.config()
+    def load_checkpoint(self) -> dict[str, Any]:
+        """The run's latest checkpoint (loaded with weights_only)."""
         if not self.checkpoint.exists():
             raise UsageError(f"{self.directory} has no checkpoint.pt to evaluate")
+        return torch.load(self.checkpoint, weights_only=True)
+
+    def load_net(self, task, sim, state: dict[str, Any] | None = None) -> ActorCritic:
+        """The actor-critic of the checkpoint ``state`` (default: the latest one)."""
+        config = self.config()
+        state = self.load_checkpoint() if state is None else state
         batch = EpisodeBatch(task, sim, 1, "down", None)
         net = ActorCritic.create(
             batch.observation_space.shape[0],
@@ -216,7 +221,6 @@ class Run:
             sim.hand.n_joints,
             PPOConfig(**{**config["ppo"], "hidden": tuple(config["ppo"]["hidden"])}),
         )
-        state = torch.load(self.checkpoint, weights_only=True)
         net.load_state_dict(state["net"])
         return net
 

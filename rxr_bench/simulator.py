@@ -100,6 +100,11 @@ class Readout:
     object_angvel: np.ndarray
     """(..., 3) world frame (rad/s)."""
 
+    def touch(self, threshold: float) -> np.ndarray:
+        """(..., 5) bool: fingertip force above ``threshold`` (N), as a touch sensor with that
+        threshold would report it."""
+        return np.linalg.norm(np.nan_to_num(self.tip_force), axis=-1) > threshold
+
     def __getitem__(self, index: object) -> Readout:
         return Readout(**{name: getattr(self, name)[index] for name in self.__dataclass_fields__})
 
@@ -224,8 +229,7 @@ class Simulator(ABC):
                 raise UsageError(
                     f"forces must be finite with shape {expected} (B, T, 3); got {forces.shape}"
                 )
-        ranges = self.hand.joint_ranges
-        targets = np.clip(targets, ranges[:, 0], ranges[:, 1])
+        targets = self.hand.clip_to_ranges(targets)
         return self._step(states, targets, record_substeps, forces)
 
     def readout(self, states: np.ndarray) -> Readout:

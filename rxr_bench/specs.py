@@ -14,11 +14,11 @@ from __future__ import annotations
 
 import importlib
 import re
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
-from rxr_bench.errors import NotBuiltError, PluginError
+from rxr_bench.errors import NotBuiltError, PluginError, UsageError
 
 NAME_PATTERN = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 OPTION_TYPES = (bool, int, float, str)
@@ -122,6 +122,14 @@ class ComponentSpec:
                 return opt
         valid = ", ".join(o.name for o in self.options) or "(none)"
         raise KeyError(f"{self.kind} '{self.name}' has no option {name!r}; valid: {valid}")
+
+    def require_options(self, names: Iterable[str]) -> None:
+        """A :class:`UsageError` naming the first of ``names`` this component lacks."""
+        for name in names:
+            try:
+                self.option(name)
+            except KeyError as exc:
+                raise UsageError(str(exc).strip("'\"")) from None
 
     def defaults(self) -> dict[str, Any]:
         return {o.name: o.default for o in self.options}

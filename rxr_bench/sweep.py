@@ -26,8 +26,7 @@ from typing import Any
 
 from rxr_bench.atomic import write_text
 from rxr_bench.budgets import get_budget, override
-from rxr_bench.build import parse_options
-from rxr_bench.envs import load_task
+from rxr_bench.envs import parse_task_options
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.resolve import RunRequest, resolve_run
@@ -116,12 +115,11 @@ def validate(spec: SweepSpec) -> None:
     override(get_budget(spec.budget), list(spec.overrides))  # raises on a bad budget or field
     registry = get_registry()
     for cell in spec.cells():
-        options = parse_options(registry.get("task", cell.task), list(spec.task_options))
+        options = parse_task_options(cell.task, list(spec.task_options))
         request = RunRequest(
             cell.method, cell.task, cell.object, cell.simulator, cell.seed, task_options=options
         )
         resolve_run(registry, request).require_built()
-        load_task(cell.task, options)  # option values the task itself refuses
 
 
 def _status(directory: Path) -> str | None:

@@ -67,7 +67,8 @@ def evaluate_on_target(
     task = load_task(request.task, request.task_options)
     sim = run._simulator(request)
     try:
-        net = run.load_net(task, sim)
+        state = run.load_checkpoint()
+        net = run.load_net(task, sim, state)
     finally:
         sim.close()
     context = TargetContext(request.simulator, request.object, request.task)
@@ -91,7 +92,7 @@ def evaluate_on_target(
             "trial_seconds": trial_seconds,
         },
         "run": {"request": config["request"], "budget": config["budget"]["name"]},
-        "checkpoint_steps": _checkpoint_steps(run),
+        "checkpoint_steps": int(state["steps"]),
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "git_commit": git_commit(),
         "command": " ".join(sys.argv),
@@ -119,12 +120,6 @@ def evaluate_on_target(
     record["complete"] = True
     write_json(path, record)
     return record
-
-
-def _checkpoint_steps(run) -> int | None:
-    state = torch.load(run.checkpoint, weights_only=True)
-    steps = state.get("steps")
-    return int(steps) if steps is not None else None
 
 
 def format_target_table(record: dict[str, Any]) -> str:

@@ -51,6 +51,13 @@ def twist_about_z(previous: np.ndarray, current: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(relative[..., 3], relative[..., 0])
 
 
+def fallen(height: np.ndarray, start_height: np.ndarray, up_sign: float = 1.0) -> np.ndarray:
+    """The drop rule: the object's centre has moved ``DROP_MARGIN`` along gravity from where
+    the episode started (palm up: ``up_sign`` -1), or its height is not finite."""
+    fall = up_sign * (np.asarray(height) - start_height)
+    return ~np.isfinite(fall) | (np.nan_to_num(fall, nan=-1.0) < -DROP_MARGIN)
+
+
 def wrap_angle(angle: np.ndarray) -> np.ndarray:
     return (np.asarray(angle) + math.pi) % (2 * math.pi) - math.pi
 
@@ -134,9 +141,15 @@ class Task(ABC):
         )
         return low, high
 
+    @staticmethod
+    def sensed_observation(q: np.ndarray, setpoint: np.ndarray, touch: np.ndarray) -> np.ndarray:
+        """The part of every policy observation a hand senses itself: ``[q, q_setpoint,
+        contacts]`` (what a hardware target feeds a policy)."""
+        return np.concatenate([q, setpoint, touch.astype(float)], axis=-1)
+
     def policy_observation(self, readout: Readout, goal: np.ndarray) -> np.ndarray:
         """Paper sec. 5.1: ``[q, q_setpoint, contacts]`` (+ orientation) (+ goal)."""
-        parts = [readout.q, readout.target, readout.tip_contact.astype(float)]
+        parts = [self.sensed_observation(readout.q, readout.target, readout.tip_contact)]
         if self.includes_orientation:
             parts.append(canonical_quat(readout.object_quat))
         if self.includes_goal:
@@ -176,8 +189,9 @@ class Task(ABC):
         turn = twist_about_z(episodes.previous_quat, quat)
         episodes.rotation_z = episodes.rotation_z + turn
         episodes.previous_quat = quat
-        fall = gravity_sign * (readout.object_pos[:, 2] - episodes.initial_pos[:, 2])
-        dropped = diverged | ~np.isfinite(fall) | (np.nan_to_num(fall, nan=-1.0) < -DROP_MARGIN)
+        dropped = diverged | fallen(
+            readout.object_pos[:, 2], episodes.initial_pos[:, 2], gravity_sign
+        )
         error = quat_angle(quat, episodes.goal)
         reward, success = self.reward(readout, episodes, turn, error, dt)
         reward = np.where(dropped, self.drop_reward(episodes), reward)

@@ -46,9 +46,11 @@ class RxrTorchEnv(EnvBase):
         )
         self.action_spec = Bounded(-1.0, 1.0, shape=(n, batch.n_joints), dtype=torch.float32)
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32)
-        self._apply_gravity()
+        self._apply_schedules()
 
-    def _apply_gravity(self) -> None:
+    def _apply_schedules(self) -> None:
+        """Gravity (the gravity curriculum) and training progress (the transfer curriculum)
+        for the current step count."""
         if self.schedule_steps:
             self.batch.set_training_progress(min(1.0, self.total_steps / self.schedule_steps))
         if self.reset_source is None:
@@ -60,7 +62,7 @@ class RxrTorchEnv(EnvBase):
     def set_total_steps(self, steps: int) -> None:
         """Resume the step count that schedules (the gravity and transfer curricula) use."""
         self.total_steps = int(steps)
-        self._apply_gravity()
+        self._apply_schedules()
 
     def _observation(self, info: dict[str, np.ndarray] | None = None) -> dict[str, torch.Tensor]:
         n = self.batch.n
@@ -95,7 +97,7 @@ class RxrTorchEnv(EnvBase):
             alive = ~terminated
             self.reset_source.observe(self.batch.states[alive])
         self.total_steps += self.batch.n
-        self._apply_gravity()
+        self._apply_schedules()
         n = self.batch.n
         as_column = lambda values: torch.from_numpy(np.asarray(values)).reshape(n, 1)  # noqa: E731
         return TensorDict(

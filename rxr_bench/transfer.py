@@ -137,10 +137,14 @@ class TransferCurriculum:
         self.rng = np.random.default_rng([seed, 8])
         self.offsets = np.zeros((n, sim.hand.n_joints))
         self.stages: tuple[str, ...] = ()
+        self.training = False
+        """Whether a training progress is set (outside training no stage is on, and the
+        task is as configured)."""
         self.steps = 0
         self.friction = 1.0
 
     def set_progress(self, progress: float | None) -> None:
+        self.training = progress is not None
         stages = active_stages(progress)
         if stages == self.stages:
             return
@@ -161,9 +165,10 @@ class TransferCurriculum:
         torque = self.limits.torque_limit if "servo_limits" in self.stages else 0.0
         self.sim.set_model_limits(torque or None, self.friction)
 
-    @property
-    def tracking(self) -> bool:
-        return "tracking" in self.stages
+    def speed_target(self, target_speed: float) -> float:
+        """The speed new episodes' rewards track: the task's, but in training only once the
+        tracking stage is on (0 = maximise before it)."""
+        return target_speed if not self.training or "tracking" in self.stages else 0.0
 
     def on_reset(self, index: np.ndarray, rng: np.random.Generator) -> None:
         if "joint_offsets" in self.stages:
@@ -178,8 +183,7 @@ class TransferCurriculum:
         offsets = self.offsets[index]
         touch = readout.tip_contact
         if "touch" in self.stages:
-            force = np.linalg.norm(np.nan_to_num(readout.tip_force), axis=-1)
-            touch = force > self.limits.touch_threshold
+            touch = readout.touch(self.limits.touch_threshold)
         return replace(
             readout,
             q=readout.q - offsets,
@@ -188,8 +192,9 @@ class TransferCurriculum:
             tip_contact=touch,
         )
 
-    def pushes(self) -> np.ndarray | None:
-        """Pushes for this control step (and the periodic friction redraw)."""
+    def advance(self) -> np.ndarray | None:
+        """Start a control step: redraw friction when an episode length has passed, and
+        return this step's pushes (None when no copy is pushed)."""
         self.steps += 1
         if "friction" in self.stages and self.steps % self.episode_steps == 1:
             self.friction = self.limits.draw_friction(self.rng)

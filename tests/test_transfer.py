@@ -86,7 +86,7 @@ def test_the_batch_applies_each_stage_and_lifts_them_outside_training(sim) -> No
     pushed = 0
     frictions = set()
     for _ in range(120):
-        pushes = batch.transfer.pushes()
+        pushes = batch.transfer.advance()
         pushed += 0 if pushes is None else int((np.abs(pushes).sum(axis=-1) > 0).sum())
         frictions.add(batch.transfer.friction)
     assert 0.05 * 960 < pushed < 0.15 * 960  # 10 % of copy-steps

@@ -28,6 +28,7 @@ import select
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from typing import IO, Any
 
@@ -213,7 +214,7 @@ class DynamixelHand(HardwareTarget):
         if threading.current_thread() is threading.main_thread():
             self._previous_sigterm = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
         q = self._read_positions()
-        self.setpoint = self._clamp_to_ranges(q)
+        self.setpoint = self.hand.clip_to_ranges(q)
         self._write_positions(self.setpoint)  # hold where the joints are, then torque on
         self._set_torque(True)
 
@@ -230,7 +231,7 @@ class DynamixelHand(HardwareTarget):
 
     def advance(self, setpoint: np.ndarray) -> HandReading:
         step = self.velocity_limit * self.hand.control_dt
-        wanted = self._clamp_to_ranges(np.asarray(setpoint, dtype=float))
+        wanted = self.hand.clip_to_ranges(np.asarray(setpoint, dtype=float))
         self.setpoint = np.clip(wanted, self.setpoint - step, self.setpoint + step)
         self._write_positions(self.setpoint)
         self.time += self.hand.control_dt
@@ -253,15 +254,9 @@ class DynamixelHand(HardwareTarget):
     def _say(self, text: str) -> None:
         print(text, file=self.stdout, flush=True)
 
-    def _clamp_to_ranges(self, q: np.ndarray) -> np.ndarray:
-        ranges = self.hand.joint_ranges
-        return np.clip(q, ranges[:, 0], ranges[:, 1])
-
     def _move_to(self, goal: np.ndarray) -> None:
         """Ramp every joint to ``goal`` at the homing speed, one sync write per period."""
-        import time
-
-        goal = self._clamp_to_ranges(np.asarray(goal, dtype=float))
+        goal = self.hand.clip_to_ranges(np.asarray(goal, dtype=float))
         step = self.homing_speed * self.hand.control_dt
         periods = max(1, math.ceil(np.abs(goal - self.setpoint).max() / step))
         start = self.setpoint.copy()

@@ -34,7 +34,6 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from rxr_bench.build import build_simulator
-from rxr_bench.grasp import DROP_MARGIN
 from rxr_bench.hardware import (
     HandReading,
     HardwareTarget,
@@ -44,7 +43,7 @@ from rxr_bench.hardware import (
 )
 from rxr_bench.plugins import get_registry
 from rxr_bench.simulator import Simulator
-from rxr_bench.task import twist_about_z
+from rxr_bench.task import fallen, twist_about_z
 from rxr_bench.transfer import NO_LIMITS, SimToRealLimits
 
 
@@ -60,8 +59,7 @@ class SimulatedMonitor(TrialMonitor):
 
     def update(self, reading: HandReading) -> bool:
         pos, quat = self.target.object_pose()
-        fall = pos[2] - self.start_z
-        if self.target.diverged or not math.isfinite(fall) or fall < -DROP_MARGIN:
+        if self.target.diverged or fallen(pos[2], self.start_z):
             self.fell = True
             return True
         self.rotation += float(twist_about_z(self.quat, quat))
@@ -140,12 +138,11 @@ class SimulatedHand(HardwareTarget):
     def _reading(self) -> HandReading:
         assert self.sim is not None and self.state is not None
         readout = self.sim.readout(self.state)
-        force = np.linalg.norm(np.nan_to_num(readout.tip_force[0]), axis=-1)
         return HandReading(
             time=self.steps * self.hand.control_dt,
             q=readout.q[0].copy(),
             setpoint=readout.target[0].copy(),
-            touch=force > self.limits.touch_threshold,
+            touch=readout.touch(self.limits.touch_threshold)[0],
         )
 
     def monitor(self) -> TrialMonitor:
