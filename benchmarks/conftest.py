@@ -24,17 +24,22 @@ def interleaved_best(
     subject: Callable[[], object], baseline: Callable[[], object], rounds: int = 9
 ) -> tuple[float, float]:
     """Best wall time of each over ``rounds`` alternating runs (after one warm-up each)."""
-    subject()
-    baseline()
-    best_subject = best_baseline = float("inf")
-    for _ in range(rounds):
-        started = time.perf_counter()
-        subject()
-        best_subject = min(best_subject, time.perf_counter() - started)
-        started = time.perf_counter()
-        baseline()
-        best_baseline = min(best_baseline, time.perf_counter() - started)
+    best_subject, best_baseline = interleaved_bests([subject, baseline], rounds)
     return best_subject, best_baseline
+
+
+def interleaved_bests(functions: list[Callable[[], object]], rounds: int = 9) -> list[float]:
+    """Best wall time of each function over ``rounds`` rounds that run each in turn (after
+    one warm-up each), so a load on the machine falls on all of them alike."""
+    for function in functions:
+        function()
+    best = [float("inf")] * len(functions)
+    for _ in range(rounds):
+        for i, function in enumerate(functions):
+            started = time.perf_counter()
+            function()
+            best[i] = min(best[i], time.perf_counter() - started)
+    return best
 
 
 def verdict(name: str, ratio: float, floor: float, target: float | None = None) -> str:

@@ -7,16 +7,44 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from benchmarks.conftest import interleaved_best, short, verdict
+from benchmarks.conftest import interleaved_bests, short, verdict
 from rxr_bench.envs import BatchedTaskEnv, TaskEnv
 
 N, THREADS = 16, 2
 ASYNC_FLOOR, ASYNC_TARGET = 1.0, 3.0
-"""Issue 4 asks for 3x AsyncVectorEnv; measured 2.6x on a quiet 2-core machine and 1.3-1.6x
-with both cores busy with other work (its 16 processes take a larger share of a loaded
-machine); the floor, "never slower than AsyncVectorEnv", catches a real slowdown, not noise."""
+"""Issue 4 asks for 3x AsyncVectorEnv; measured 2.3-2.5x on this 2-core machine, with the
+bare rollout of the same physics (no environment around it at all) at 3.4-3.8x in the same
+runs: physics is most of a step, so 3x needs an environment within ~15% of bare physics.
+1.3-1.6x with both cores busy with other work (its 16 processes take a larger share of a
+loaded machine); the floor, "never slower than AsyncVectorEnv", catches a real slowdown."""
 ROLLOUT_FLOOR, ROLLOUT_TARGET = 0.5, 0.7
-"""Issue 4 asks for 0.7 of a bare rollout; measured 0.75 quiet, 0.70 with both cores busy."""
+"""Issue 4 asks for 0.7 of a bare rollout; measured 0.63-0.75 (0.70 with both cores busy)."""
+
+
+class BareRollout:
+    """The physics of ``actions`` stepped by ``batched`` from its current state, as one bare
+    ``mujoco.rollout`` of all their periods: what an environment with no cost of its own
+    (no per-period call, no readout, no reward) would pay."""
+
+    def __init__(self, batched: BatchedTaskEnv, actions: np.ndarray) -> None:
+        sim = batched.simulator
+        self.start = batched.batch.states.copy()
+        commanded = []
+        for action in actions:
+            batched.step(action)
+            commanded.append(batched.batch.readout.target.copy())
+        self.control = np.repeat(np.stack(commanded, axis=1), sim.hand.substeps, axis=1)
+        self.initial = np.ascontiguousarray(self.start[:, : sim.n_full])
+        self.model = sim.model
+        self.pool = mujoco.rollout.Rollout(nthread=THREADS)
+        self.datas = [mujoco.MjData(sim.model) for _ in range(THREADS)]
+        self.physics_steps = actions.shape[0] * actions.shape[1] * sim.hand.substeps
+
+    def __call__(self) -> None:
+        self.pool.rollout(self.model, self.datas, self.initial, self.control)
+
+    def close(self) -> None:
+        self.pool.close()
 
 
 def measure_against_bare_rollout(steps: int, rounds: int) -> tuple[float, dict[str, float]]:
@@ -25,27 +53,16 @@ def measure_against_bare_rollout(steps: int, rounds: int) -> tuple[float, dict[s
     try:
         batched.reset(seed=0)
         actions = np.random.default_rng(0).uniform(-0.3, 0.3, (steps, N, 15)).astype(np.float32)
-        sim = batched.simulator
-        start = batched.batch.states.copy()
-        commanded = []
-        for action in actions:
-            batched.step(action)
-            commanded.append(batched.batch.readout.target.copy())
-        control = np.repeat(np.stack(commanded, axis=1), sim.hand.substeps, axis=1)
-        initial = np.ascontiguousarray(start[:, : sim.n_full])
-        pool = mujoco.rollout.Rollout(nthread=THREADS)
-        datas = [mujoco.MjData(sim.model) for _ in range(THREADS)]
+        bare_rollout = BareRollout(batched, actions)
 
         def run_batched() -> None:
-            batched.reset(options={"state": start})
+            batched.reset(options={"state": bare_rollout.start})
             for action in actions:
                 batched.step(action)
 
-        ours, bare = interleaved_best(
-            run_batched, lambda: pool.rollout(sim.model, datas, initial, control), rounds
-        )
-        pool.close()
-        physics = N * steps * sim.hand.substeps
+        ours, bare = interleaved_bests([run_batched, bare_rollout], rounds)
+        bare_rollout.close()
+        physics = bare_rollout.physics_steps
         return bare / ours, {"batched_physics_steps_per_s": physics / ours,
                              "bare_rollout_physics_steps_per_s": physics / bare}  # fmt: skip
     finally:
@@ -66,6 +83,8 @@ def test_batched_env_against_bare_rollout(benchmark) -> None:
 
 
 def test_batched_env_against_async_vector_env(benchmark) -> None:
+    """Also times the bare rollout of the same physics (see :class:`BareRollout`) in the same
+    rounds: its ratio to AsyncVectorEnv is the ceiling of any environment's ratio here."""
     steps = 10 if short() else 20
     rounds = 3 if short() else 5
     batched = BatchedTaskEnv(N, task="gait", object="cube", sim_options={"nthread": THREADS})
@@ -75,23 +94,33 @@ def test_batched_env_against_async_vector_env(benchmark) -> None:
         asynchronous.reset(seed=0)
         rng = np.random.default_rng(0)
         actions = rng.uniform(-0.3, 0.3, (steps, N, 15)).astype(np.float32)
+        bare_rollout = BareRollout(batched, actions)
 
         def run(env) -> None:
             for action in actions:
                 env.step(action)
 
-        ours, theirs = interleaved_best(lambda: run(batched), lambda: run(asynchronous), rounds)
+        def run_batched() -> None:
+            batched.reset(options={"state": bare_rollout.start})
+            run(batched)
+
+        ours, theirs, bare = interleaved_bests(
+            [run_batched, lambda: run(asynchronous), bare_rollout], rounds
+        )
+        bare_rollout.close()
         env_steps = N * steps
-        async_ratio = theirs / ours
+        async_ratio, ceiling = theirs / ours, theirs / bare
         benchmark.extra_info.update(
             batched_env_steps_per_s=env_steps / ours,
             async_env_steps_per_s=env_steps / theirs,
             async_ratio=async_ratio,
+            bare_rollout_to_async_ratio=ceiling,
         )
         print(
             f"\nbatched env (N={N}, {THREADS} threads) {env_steps / ours:,.0f} env steps/s; "
             f"AsyncVectorEnv {env_steps / theirs:,.0f}/s; "
             + verdict("against AsyncVectorEnv", async_ratio, ASYNC_FLOOR, ASYNC_TARGET)
+            + f"; ceiling: the bare rollout of the same physics is {ceiling:.2f}x AsyncVectorEnv"
         )
         benchmark.pedantic(run, args=(batched,), rounds=1, iterations=1)
         assert async_ratio >= ASYNC_FLOOR

@@ -12,7 +12,7 @@ import torch
 from benchmarks.conftest import short, verdict
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import BatchedTaskEnv, EpisodeBatch, TaskEnv, build_parts
-from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
+from rxr_bench.ppo import LEARNING_THREADS, ActorCritic, PPOConfig, PPOTrainer, torch_threads
 from rxr_bench.torch_env import RxrTorchEnv
 
 # The default budget's PPO settings, for both learners.
@@ -24,9 +24,13 @@ N, ROLLOUT, EPOCHS, MINIBATCH = (
     _SMALL.minibatch,
 )
 ITERATIONS = 1 if short() else 2
+ROUNDS = 2 if short() else 3
 ENV_FLOOR, ENV_TARGET = 0.4, 0.5
 SB3_FLOOR, SB3_TARGET = 1.0, 2.0
-"""Issue 6 asks for 2x stable-baselines3; measured 1.5x (the environment step dominates)."""
+"""Issue 6 asks for 2x stable-baselines3; measured 1.65x (best of 3 rounds), with the
+environment alone at 2.7x: PPO spends ~78% of its time in the environment's step (whose
+physics costs more under the policy's noisy actions than under this benchmark's uniform
+ones), ~15% in torchrl's collector and policy, ~7% in updates."""
 
 
 def _ours() -> float:
@@ -57,7 +61,7 @@ def _env_alone() -> float:
     return N * ROLLOUT / elapsed
 
 
-def _stable_baselines3() -> float:
+def _stable_baselines3(threads: int) -> float:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
@@ -66,21 +70,30 @@ def _stable_baselines3() -> float:
         "MlpPolicy", vec, n_steps=ROLLOUT, batch_size=MINIBATCH, n_epochs=EPOCHS,
         policy_kwargs={"net_arch": [256, 256]}, device="cpu", verbose=0, seed=0,
     )  # fmt: skip
-    started = time.perf_counter()
-    model.learn(total_timesteps=N * ROLLOUT * ITERATIONS)
-    elapsed = time.perf_counter() - started
+    with torch_threads(threads):
+        started = time.perf_counter()
+        model.learn(total_timesteps=N * ROLLOUT * ITERATIONS)
+        elapsed = time.perf_counter() - started
     vec.close()
     return model.num_timesteps / elapsed
 
 
 def test_ppo_training_speed(benchmark) -> None:
-    torch.set_num_threads(1)  # both learners, as in rxr-bench run
-    env_alone = _env_alone()
-    ours = _ours()
-    sb3 = _stable_baselines3()
+    """Ours collects with one torch thread beside the simulator's two and updates with
+    LEARNING_THREADS; stable-baselines3 learns with LEARNING_THREADS torch threads, the same
+    cores (with one thread it measured the same: 560 and 567 against 602 and 553 steps/s).
+    The three are measured in turn, best of each over the rounds, so a load on the machine
+    falls on all alike. Also prints the ceiling of the SB3 ratio: the batched environment
+    alone against SB3, what a PPO costing nothing beyond its environment steps would reach."""
+    torch.set_num_threads(1)  # collection, as in rxr-bench run
+    env_alone = ours = sb3 = 0.0
+    for _ in range(ROUNDS):
+        env_alone = max(env_alone, _env_alone())
+        ours = max(ours, _ours())
+        sb3 = max(sb3, _stable_baselines3(LEARNING_THREADS))
     benchmark.extra_info.update(
         ppo_steps_per_s=ours, env_steps_per_s=env_alone, sb3_steps_per_s=sb3,
-        ratio_to_env=ours / env_alone, ratio_to_sb3=ours / sb3,
+        ratio_to_env=ours / env_alone, ratio_to_sb3=ours / sb3, env_to_sb3=env_alone / sb3,
     )  # fmt: skip
     print(
         f"\nPPO (collection + updates) {ours:,.0f} env steps/s; batched env alone "
@@ -89,6 +102,7 @@ def test_ppo_training_speed(benchmark) -> None:
         + "; "
         + f"stable-baselines3 PPO {sb3:,.0f}/s: "
         + verdict("against stable-baselines3", ours / sb3, SB3_FLOOR, SB3_TARGET)
+        + f"; ceiling: the batched env alone is {env_alone / sb3:.2f}x stable-baselines3"
     )
     benchmark.pedantic(lambda: None, rounds=1, iterations=1)
     assert ours / env_alone >= ENV_FLOOR
@@ -138,6 +152,10 @@ def measure_update(rounds: int) -> tuple[float, dict[str, float]]:
             trainer.update(batch.clone(), buffer)
 
         def bare() -> None:
+            with torch_threads(LEARNING_THREADS):  # the threads the update has
+                _bare()
+
+        def _bare() -> None:
             for _ in range(steps):
                 index = torch.randint(0, len(obs), (MINIBATCH,))
                 loc, scale = net.actor(obs[index])

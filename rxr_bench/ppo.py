@@ -15,7 +15,8 @@ import io
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -36,6 +37,23 @@ from rxr_bench.atomic import write_bytes
 from rxr_bench.torch_env import RxrTorchEnv
 
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines would drown progress
+
+LEARNING_THREADS = 2
+"""torch threads for gradient steps (PPO updates, imitation pre-training). The simulator's
+threads idle meanwhile, so both cores serve the update (1.6x faster here than one thread);
+collection keeps one torch thread beside the simulator's pool. A fixed number, not the
+run's ``--threads``, so a run's numbers never depend on ``--threads``."""
+
+
+@contextmanager
+def torch_threads(count: int) -> Iterator[None]:
+    """Run the block with ``count`` torch threads, then restore the caller's."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 @dataclass(frozen=True)
@@ -112,6 +130,25 @@ class GaussianActor(nn.Module):
         return torch.tanh(self.net(self.norm(obs)))
 
 
+class GaussianSampler(nn.Module):
+    """The collection policy: the actor's Gaussian, drawn from and scored in one call.
+
+    The distribution is the loss's (torchrl's ``IndependentNormal`` over the actor's loc and
+    scale); only the TensorDict plumbing of a ``ProbabilisticActor`` is skipped, ~1 ms of
+    each ~15 ms collection step here. A test checks that the loss scores the collected
+    actions with the log-probs collected beside them."""
+
+    def __init__(self, actor: GaussianActor) -> None:
+        super().__init__()
+        self.actor = actor
+
+    @torch.no_grad()
+    def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        loc, scale = self.actor(obs)
+        action = loc + scale * torch.randn_like(loc)
+        return loc, scale, action, IndependentNormal(loc, scale).log_prob(action)
+
+
 class Critic(nn.Module):
     def __init__(self, obs: int, config: PPOConfig) -> None:
         super().__init__()
@@ -139,6 +176,15 @@ class ActorCritic:
             spec=env.action_spec,
             distribution_class=IndependentNormal,
             return_log_prob=True,
+        )
+
+    def collection_policy(self, env: RxrTorchEnv) -> TensorDictModule:
+        """What collectors run: the policy module's keys, from :class:`GaussianSampler`."""
+        log_prob_key = self.policy_module(env).log_prob_key
+        return TensorDictModule(
+            GaussianSampler(self.actor),
+            in_keys=["observation"],
+            out_keys=["loc", "scale", "action", log_prob_key],
         )
 
     def value_module(self) -> ValueOperator:
@@ -276,10 +322,11 @@ class PPOTrainer:
         iterations = math.ceil(remaining / self.frames_per_batch)
         collector = Collector(
             self.env,
-            self.policy,
+            self.net.collection_policy(self.env),
             frames_per_batch=self.frames_per_batch,
             total_frames=iterations * self.frames_per_batch,
             auto_register_policy_transforms=False,
+            track_traj_ids=False,  # nothing reads them; tracking costs time every step
         )
         buffer = ReplayBuffer(
             storage=LazyTensorStorage(self.frames_per_batch),
@@ -303,6 +350,10 @@ class PPOTrainer:
             collector.shutdown()
 
     def update(self, batch: TensorDictBase, buffer: ReplayBuffer) -> None:
+        with torch_threads(LEARNING_THREADS):
+            self._update(batch, buffer)
+
+    def _update(self, batch: TensorDictBase, buffer: ReplayBuffer) -> None:
         with torch.no_grad():
             self.loss.value_estimator(batch)  # advantages once per batch, as in CleanRL
         buffer.empty()

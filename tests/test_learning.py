@@ -18,7 +18,7 @@ from rxr_bench.budgets import get_budget, override
 from rxr_bench.envs import EpisodeBatch, build_parts
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOConfig
+from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
 from rxr_bench.pretraining import PretrainContext
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.runner import Run
@@ -142,6 +142,37 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     assert figures["bc_mse_before"] > floor + 0.1, figures
     assert figures["bc_mse_after"] - floor < 0.2 * (figures["bc_mse_before"] - floor), figures
     assert figures["critic_loss_after"] < 0.5 * figures["critic_loss_before"], figures
+
+
+def test_collected_actions_are_the_losss_gaussian(tmp_path: Path) -> None:
+    """The collectors' sampler draws from the Gaussian the loss scores: standardised draws
+    are N(0, 1), and at the parameters they were drawn with the loss's log-probs equal the
+    collected ones (every PPO ratio 1, nothing clipped)."""
+    from torchrl.collectors import Collector
+
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    try:
+        env = RxrTorchEnv(EpisodeBatch(task, sim, 8), None, seed=0)
+        config = PPOConfig()
+        torch.manual_seed(0)
+        net = ActorCritic.create(env.batch.observation_space.shape[0], env.batch.critic_size,
+                                 15, config)  # fmt: skip
+        trainer = PPOTrainer(env, net, config, 512, 64, 1, 256, 0, tmp_path / "c.pt")
+        collector = Collector(env, net.collection_policy(env), frames_per_batch=512,
+                              total_frames=512, auto_register_policy_transforms=False)  # fmt: skip
+        batch = next(iter(collector)).reshape(-1)
+        collector.shutdown()
+    finally:
+        sim.close()
+    z = (batch["action"] - batch["loc"]) / batch["scale"]
+    assert abs(float(z.mean())) < 0.05 and abs(float(z.std()) - 1.0) < 0.05
+    scored = trainer.policy.log_prob(batch.clone())
+    assert torch.allclose(scored, batch[trainer.policy.log_prob_key], atol=1e-4)
+    with torch.no_grad():
+        trainer.loss.value_estimator(batch)
+        losses = trainer.loss(batch)
+    assert float(losses["clip_fraction"]) == 0.0
+    assert abs(float(losses["max_ratio"]) - 1.0) < 1e-4
 
 
 def test_killed_run_resumes_without_lost_or_duplicated_steps(

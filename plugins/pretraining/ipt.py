@@ -27,7 +27,7 @@ import numpy as np
 import torch
 from torchrl.collectors import Collector
 
-from rxr_bench.ppo import PPOConfig, value_targets
+from rxr_bench.ppo import LEARNING_THREADS, PPOConfig, torch_threads, value_targets
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.task import ACTION_SCALE
 from rxr_bench.tree.cache import grow_or_load
@@ -102,14 +102,15 @@ class ImitationPretraining(Pretrainer):
 
         before = mse()
         optimizer = torch.optim.Adam(actor.net.parameters(), lr=BC_LEARNING_RATE)
-        for _ in range(context.budget.bc_epochs):
-            order = torch.randperm(len(obs), generator=generator)
-            for start in range(0, len(obs), BC_BATCH):
-                index = order[start : start + BC_BATCH]
-                loss = ((actor.mean_action(obs[index]) - target[index]) ** 2).mean()
-                optimizer.zero_grad()
-                loss.backward()
-                optimizer.step()
+        with torch_threads(LEARNING_THREADS):
+            for _ in range(context.budget.bc_epochs):
+                order = torch.randperm(len(obs), generator=generator)
+                for start in range(0, len(obs), BC_BATCH):
+                    index = order[start : start + BC_BATCH]
+                    loss = ((actor.mean_action(obs[index]) - target[index]) ** 2).mean()
+                    optimizer.zero_grad()
+                    loss.backward()
+                    optimizer.step()
         after = mse()
         critic = self._pretrain_critic(context)
         return {
@@ -133,10 +134,11 @@ class ImitationPretraining(Pretrainer):
         iterations = max(2, math.ceil(context.budget.critic_steps / frames))
         collector = Collector(
             env,
-            net.policy_module(env),
+            net.collection_policy(env),
             frames_per_batch=frames,
             total_frames=iterations * frames,
             auto_register_policy_transforms=False,
+            track_traj_ids=False,
         )
         fixed = PPOConfig(**{**asdict(context.config), "lmbda": 1.0})
         observations, targets = [], []
@@ -165,14 +167,15 @@ class ImitationPretraining(Pretrainer):
         before = loss_on(test_obs, test_target)
         optimizer = torch.optim.Adam(critic.net.parameters(), lr=CRITIC_LEARNING_RATE)
         generator = torch.Generator().manual_seed(context.seed)
-        for _ in range(CRITIC_EPOCHS):
-            order = torch.randperm(len(train_obs), generator=generator)
-            for start in range(0, len(train_obs), CRITIC_BATCH):
-                index = order[start : start + CRITIC_BATCH]
-                loss = ((critic(train_obs[index]) - train_target[index]) ** 2).mean()
-                optimizer.zero_grad()
-                loss.backward()
-                optimizer.step()
+        with torch_threads(LEARNING_THREADS):
+            for _ in range(CRITIC_EPOCHS):
+                order = torch.randperm(len(train_obs), generator=generator)
+                for start in range(0, len(train_obs), CRITIC_BATCH):
+                    index = order[start : start + CRITIC_BATCH]
+                    loss = ((critic(train_obs[index]) - train_target[index]) ** 2).mean()
+                    optimizer.zero_grad()
+                    loss.backward()
+                    optimizer.step()
         return {
             "critic_steps": iterations * frames,
             "critic_loss_before": before,
