@@ -7,8 +7,9 @@ shares a leaderboard cell with the named one.
 Sizes on a 2-core machine (measured): the gait environment steps at ~1,400-1,700 env
 steps/s batched (16 copies, MuJoCo, 2 threads); PPO trains at ~800 env steps/s including
 updates and resets (``small``, rxr_ipt on the cube: 251,904 steps in 320 s), so ``small``
-(250k steps, a 1,500-node tree) takes about 7 minutes with the tree cached. ``mini`` (98k steps, the same tree) is the largest budget whose
-table of 4 methods x 2 objects x 3 seeds finishes in about an hour on 2 cores: measured
+(250k steps, a 1,500-node tree) takes about 7 minutes with the tree cached. ``mini`` (98k
+steps, the same tree) is the largest budget whose table of 4 methods x 2 objects x 3 seeds
+finishes in about an hour on 2 cores: measured
 53 min for those 24 runs, two at a time with one simulator thread each (about 4.4 min a run,
 trees already cached).
 
