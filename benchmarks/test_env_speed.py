@@ -13,7 +13,7 @@ from rxr_bench.envs import BatchedTaskEnv, TaskEnv
 N, THREADS = 16, 2
 ASYNC_FLOOR, ASYNC_TARGET = 1.0, 3.0
 """Issue 4 asks for 3x AsyncVectorEnv; measured 2.3-2.5x on this 2-core machine, with the
-bare rollout of the same physics (no environment around it at all) at 3.4-3.8x in the same
+bare rollout of the same physics (no environment around it at all) at 3.4-4.4x in the same
 runs: physics is most of a step, so 3x needs an environment within ~15% of bare physics.
 1.3-1.6x with both cores busy with other work (its 16 processes take a larger share of a
 loaded machine); the floor, "never slower than AsyncVectorEnv", catches a real slowdown."""

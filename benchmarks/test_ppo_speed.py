@@ -116,7 +116,6 @@ def measure_update(rounds: int) -> tuple[float, dict[str, float]]:
     """One PPO update (GAE, epochs of clipped-loss minibatches, norm update) against the
     same number of plain-torch minibatch steps on the same networks (forward both nets,
     a squared loss, backward, clip, Adam): the irreducible compute."""
-    from torchrl.collectors import Collector
     from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
 
     from benchmarks.conftest import interleaved_best
@@ -132,9 +131,7 @@ def measure_update(rounds: int) -> tuple[float, dict[str, float]]:
         with tempfile.TemporaryDirectory() as folder:
             trainer = PPOTrainer(env, net, config, N * ROLLOUT, ROLLOUT, EPOCHS, MINIBATCH, 0,
                                  Path(folder) / "checkpoint.pt")  # fmt: skip
-            collector = Collector(env, trainer.policy, frames_per_batch=N * ROLLOUT,
-                                  total_frames=N * ROLLOUT,
-                                  auto_register_policy_transforms=False)  # fmt: skip
+            collector = net.collector(env, N * ROLLOUT, N * ROLLOUT)
             batch = next(iter(collector))
             collector.shutdown()
         buffer = ReplayBuffer(
@@ -153,18 +150,15 @@ def measure_update(rounds: int) -> tuple[float, dict[str, float]]:
 
         def bare() -> None:
             with torch_threads(LEARNING_THREADS):  # the threads the update has
-                _bare()
-
-        def _bare() -> None:
-            for _ in range(steps):
-                index = torch.randint(0, len(obs), (MINIBATCH,))
-                loc, scale = net.actor(obs[index])
-                value = net.critic(critic_obs[index])
-                loss = (loc**2).mean() + scale.mean() + (value**2).mean()
-                optimizer.zero_grad()
-                loss.backward()
-                torch.nn.utils.clip_grad_norm_(params, 1.0)
-                optimizer.step()
+                for _ in range(steps):
+                    index = torch.randint(0, len(obs), (MINIBATCH,))
+                    loc, scale = net.actor(obs[index])
+                    value = net.critic(critic_obs[index])
+                    loss = (loc**2).mean() + scale.mean() + (value**2).mean()
+                    optimizer.zero_grad()
+                    loss.backward()
+                    torch.nn.utils.clip_grad_norm_(params, 1.0)
+                    optimizer.step()
 
         best_ours, best_bare = interleaved_best(ours, bare, rounds)
         return best_bare / best_ours, {"update_s": best_ours, "bare_s": best_bare,

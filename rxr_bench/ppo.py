@@ -178,13 +178,22 @@ class ActorCritic:
             return_log_prob=True,
         )
 
-    def collection_policy(self, env: RxrTorchEnv) -> TensorDictModule:
-        """What collectors run: the policy module's keys, from :class:`GaussianSampler`."""
-        log_prob_key = self.policy_module(env).log_prob_key
-        return TensorDictModule(
+    def collector(self, env: RxrTorchEnv, frames_per_batch: int, total_frames: int) -> Collector:
+        """torchrl's collector over ``env``, as training and pre-training use it: running
+        :class:`GaussianSampler` under the policy module's keys, tracking no trajectory ids
+        (nothing reads them; tracking costs time every step)."""
+        policy = TensorDictModule(
             GaussianSampler(self.actor),
             in_keys=["observation"],
-            out_keys=["loc", "scale", "action", log_prob_key],
+            out_keys=["loc", "scale", "action", self.policy_module(env).log_prob_key],
+        )
+        return Collector(
+            env,
+            policy,
+            frames_per_batch=frames_per_batch,
+            total_frames=total_frames,
+            auto_register_policy_transforms=False,
+            track_traj_ids=False,
         )
 
     def value_module(self) -> ValueOperator:
@@ -320,13 +329,8 @@ class PPOTrainer:
         self.started = time.time()  # the curve's wall time counts training, not set-up
         torch.manual_seed(self.seed + self.steps)
         iterations = math.ceil(remaining / self.frames_per_batch)
-        collector = Collector(
-            self.env,
-            self.net.collection_policy(self.env),
-            frames_per_batch=self.frames_per_batch,
-            total_frames=iterations * self.frames_per_batch,
-            auto_register_policy_transforms=False,
-            track_traj_ids=False,  # nothing reads them; tracking costs time every step
+        collector = self.net.collector(
+            self.env, self.frames_per_batch, iterations * self.frames_per_batch
         )
         buffer = ReplayBuffer(
             storage=LazyTensorStorage(self.frames_per_batch),

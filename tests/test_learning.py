@@ -148,8 +148,6 @@ def test_collected_actions_are_the_losss_gaussian(tmp_path: Path) -> None:
     """The collectors' sampler draws from the Gaussian the loss scores: standardised draws
     are N(0, 1), and at the parameters they were drawn with the loss's log-probs equal the
     collected ones (every PPO ratio 1, nothing clipped)."""
-    from torchrl.collectors import Collector
-
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     try:
         env = RxrTorchEnv(EpisodeBatch(task, sim, 8), None, seed=0)
@@ -158,8 +156,7 @@ def test_collected_actions_are_the_losss_gaussian(tmp_path: Path) -> None:
         net = ActorCritic.create(env.batch.observation_space.shape[0], env.batch.critic_size,
                                  15, config)  # fmt: skip
         trainer = PPOTrainer(env, net, config, 512, 64, 1, 256, 0, tmp_path / "c.pt")
-        collector = Collector(env, net.collection_policy(env), frames_per_batch=512,
-                              total_frames=512, auto_register_policy_transforms=False)  # fmt: skip
+        collector = net.collector(env, 512, 512)
         batch = next(iter(collector)).reshape(-1)
         collector.shutdown()
     finally:

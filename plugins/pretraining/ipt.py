@@ -20,12 +20,12 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections.abc import Callable, Iterable
 from dataclasses import asdict
 from typing import Any
 
 import numpy as np
 import torch
-from torchrl.collectors import Collector
 
 from rxr_bench.ppo import LEARNING_THREADS, PPOConfig, torch_threads, value_targets
 from rxr_bench.pretraining import PretrainContext, Pretrainer
@@ -73,6 +73,40 @@ def demonstrations(context: PretrainContext) -> tuple[np.ndarray, np.ndarray, di
     return observations, labels, source
 
 
+def squared_error(
+    predict: Callable[[torch.Tensor], torch.Tensor], inputs: torch.Tensor, targets: torch.Tensor
+) -> float:
+    """Mean squared error of ``predict(inputs)`` against ``targets``, without gradients."""
+    with torch.no_grad():
+        return float(((predict(inputs) - targets) ** 2).mean())
+
+
+def fit(
+    predict: Callable[[torch.Tensor], torch.Tensor],
+    parameters: Iterable[torch.nn.Parameter],
+    inputs: torch.Tensor,
+    targets: torch.Tensor,
+    *,
+    epochs: int,
+    batch: int,
+    learning_rate: float,
+    seed: int,
+) -> None:
+    """Mean-squared regression of ``predict(inputs)`` on ``targets``: Adam over shuffled
+    minibatches, on LEARNING_THREADS torch threads (behaviour cloning and the critic alike)."""
+    optimizer = torch.optim.Adam(parameters, lr=learning_rate)
+    generator = torch.Generator().manual_seed(seed)
+    with torch_threads(LEARNING_THREADS):
+        for _ in range(epochs):
+            order = torch.randperm(len(inputs), generator=generator)
+            for start in range(0, len(inputs), batch):
+                index = order[start : start + batch]
+                loss = ((predict(inputs[index]) - targets[index]) ** 2).mean()
+                optimizer.zero_grad()
+                loss.backward()
+                optimizer.step()
+
+
 def label_spread(observations: np.ndarray, labels: np.ndarray) -> float:
     """The lowest MSE any policy can reach on these pairs: a node with several children in
     the tree is one observation with several labels, and the best a policy can do there is
@@ -94,24 +128,11 @@ class ImitationPretraining(Pretrainer):
         obs = torch.from_numpy(observations)
         target = torch.from_numpy(labels)
         actor.norm.update(obs)
-        generator = torch.Generator().manual_seed(context.seed)
-
-        def mse() -> float:
-            with torch.no_grad():
-                return float(((actor.mean_action(obs) - target) ** 2).mean())
-
-        before = mse()
-        optimizer = torch.optim.Adam(actor.net.parameters(), lr=BC_LEARNING_RATE)
-        with torch_threads(LEARNING_THREADS):
-            for _ in range(context.budget.bc_epochs):
-                order = torch.randperm(len(obs), generator=generator)
-                for start in range(0, len(obs), BC_BATCH):
-                    index = order[start : start + BC_BATCH]
-                    loss = ((actor.mean_action(obs[index]) - target[index]) ** 2).mean()
-                    optimizer.zero_grad()
-                    loss.backward()
-                    optimizer.step()
-        after = mse()
+        before = squared_error(actor.mean_action, obs, target)
+        fit(actor.mean_action, actor.net.parameters(), obs, target,
+            epochs=context.budget.bc_epochs, batch=BC_BATCH, learning_rate=BC_LEARNING_RATE,
+            seed=context.seed)  # fmt: skip
+        after = squared_error(actor.mean_action, obs, target)
         critic = self._pretrain_critic(context)
         return {
             "pairs": len(obs),
@@ -132,14 +153,7 @@ class ImitationPretraining(Pretrainer):
         env, net = context.env, context.net
         frames = env.batch.n * 64
         iterations = max(2, math.ceil(context.budget.critic_steps / frames))
-        collector = Collector(
-            env,
-            net.collection_policy(env),
-            frames_per_batch=frames,
-            total_frames=iterations * frames,
-            auto_register_policy_transforms=False,
-            track_traj_ids=False,
-        )
+        collector = net.collector(env, frames, iterations * frames)
         fixed = PPOConfig(**{**asdict(context.config), "lmbda": 1.0})
         observations, targets = [], []
         try:
@@ -159,25 +173,11 @@ class ImitationPretraining(Pretrainer):
         test_obs, test_target = obs[held].reshape(-1, obs.shape[-1]), target[held].reshape(-1, 1)
         critic = net.critic
         critic.norm.update(train_obs)
-
-        def loss_on(x: torch.Tensor, y: torch.Tensor) -> float:
-            with torch.no_grad():
-                return float(((critic(x) - y) ** 2).mean())
-
-        before = loss_on(test_obs, test_target)
-        optimizer = torch.optim.Adam(critic.net.parameters(), lr=CRITIC_LEARNING_RATE)
-        generator = torch.Generator().manual_seed(context.seed)
-        with torch_threads(LEARNING_THREADS):
-            for _ in range(CRITIC_EPOCHS):
-                order = torch.randperm(len(train_obs), generator=generator)
-                for start in range(0, len(train_obs), CRITIC_BATCH):
-                    index = order[start : start + CRITIC_BATCH]
-                    loss = ((critic(train_obs[index]) - train_target[index]) ** 2).mean()
-                    optimizer.zero_grad()
-                    loss.backward()
-                    optimizer.step()
+        before = squared_error(critic, test_obs, test_target)
+        fit(critic, critic.net.parameters(), train_obs, train_target, epochs=CRITIC_EPOCHS,
+            batch=CRITIC_BATCH, learning_rate=CRITIC_LEARNING_RATE, seed=context.seed)  # fmt: skip
         return {
             "critic_steps": iterations * frames,
             "critic_loss_before": before,
-            "critic_loss_after": loss_on(test_obs, test_target),
+            "critic_loss_after": squared_error(critic, test_obs, test_target),
         }
