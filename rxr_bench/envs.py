@@ -20,6 +20,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 
 from rxr_bench.build import build_simulator, parse_options
 from rxr_bench.errors import UsageError
+from rxr_bench.numeric import finite
 from rxr_bench.plugins import get_registry
 from rxr_bench.simulator import PhysicsParams, Readout, Simulator
 from rxr_bench.task import ACTION_SCALE, EpisodeVars, Task
@@ -160,11 +161,11 @@ class EpisodeBatch:
 
     def observe(self) -> np.ndarray:
         obs = self.task.policy_observation(self.readout, self.episodes.goal)
-        return np.nan_to_num(obs).astype(np.float32)
+        return finite(obs).astype(np.float32)
 
     def critic_observe(self) -> np.ndarray:
         obs = self.task.critic_observation(self.readout, self.episodes.goal)
-        return np.nan_to_num(obs).astype(np.float32)
+        return finite(obs).astype(np.float32)
 
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
         actions = np.asarray(actions)

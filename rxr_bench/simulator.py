@@ -25,6 +25,7 @@ from rxr_bench.errors import UsageError
 from rxr_bench.geometry import ObjectGeometry
 from rxr_bench.grasp import CLOSE_TIME, SETTLE_TIME, GraspDesign, design_grasp
 from rxr_bench.hand import HAND, HandSpec
+from rxr_bench.numeric import finite
 
 STANDARD_GRAVITY = -9.81
 """z component of gravity, palm down (m/s²)."""
@@ -103,7 +104,7 @@ class Readout:
     def touch(self, threshold: float) -> np.ndarray:
         """(..., 5) bool: fingertip force above ``threshold`` (N), as a touch sensor with that
         threshold would report it."""
-        return np.linalg.norm(np.nan_to_num(self.tip_force), axis=-1) > threshold
+        return np.linalg.norm(finite(self.tip_force), axis=-1) > threshold
 
     def __getitem__(self, index: object) -> Readout:
         return Readout(**{name: getattr(self, name)[index] for name in self.__dataclass_fields__})

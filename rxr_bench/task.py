@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from rxr_bench.grasp import DROP_MARGIN
+from rxr_bench.numeric import finite
 from rxr_bench.rotations import quat_angle, quat_conjugate, quat_multiply
 from rxr_bench.simulator import Readout
 
@@ -159,7 +160,7 @@ class Task(ABC):
     def critic_observation(self, readout: Readout, goal: np.ndarray) -> np.ndarray:
         """The policy observation plus object pose, object velocity and the net contact force
         of each fingertip (the paper's privileged critic inputs)."""
-        forces = np.nan_to_num(readout.tip_force).reshape(len(readout.q), -1)
+        forces = finite(readout.tip_force).reshape(len(readout.q), -1)
         return np.concatenate(
             [
                 self.policy_observation(readout, goal),

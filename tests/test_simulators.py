@@ -166,6 +166,27 @@ def test_readout_reports_fingertip_contacts_and_forces(sims) -> None:
         assert grasp.tip_force[0, :, 2].sum() == pytest.approx(weight, rel=0.15), backend
 
 
+def test_mujoco_readout_is_the_same_on_the_calling_thread_and_on_the_pool(sims) -> None:
+    """Small batches read out on the calling thread, large ones on the pool: the same
+    numbers either way, and a NaN row stays NaN without disturbing the others."""
+    from rxr_bench_plugins.simulators.mujoco_backend import SERIAL_READOUT_MAX
+
+    sim = sims("mujoco", "cube")
+    rng = np.random.default_rng(3)
+    start = np.repeat(sim.initial_state()[None], 2 * SERIAL_READOUT_MAX, axis=0)
+    targets = start[:, None, sim._target] + rng.uniform(-0.2, 0.2, (len(start), 3, 15))
+    states = sim.step(start, targets).states[:, -1]
+    states[5] = np.nan
+    pooled = sim.readout(states)
+    assert len(states) > SERIAL_READOUT_MAX
+    for part in (slice(0, 8), slice(8, 8 + SERIAL_READOUT_MAX)):
+        serial = sim.readout(states[part])
+        for name in serial.__dataclass_fields__:
+            assert np.array_equal(getattr(serial, name), getattr(pooled[part], name), True), name
+    assert np.isnan(pooled.tip_force[5]).all() and not np.isnan(pooled.tip_force[6]).any()
+    assert pooled.tip_contact[6:].any() and pooled.non_tip_contact.dtype.kind == "i"
+
+
 def test_bad_input_names_the_expected_shape_or_valid_names(sims) -> None:
     sim = sims("mujoco", "cube")
     with pytest.raises(UsageError, match=r"shape \(B, 74\) or \(74,\); got \(3, 10\)"):

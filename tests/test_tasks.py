@@ -7,8 +7,9 @@ import pytest
 
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import load_task
+from rxr_bench.numeric import finite
 from rxr_bench.plugins import get_registry
-from rxr_bench.rotations import quat_from_axis_angle, quat_multiply
+from rxr_bench.rotations import cross, quat_from_axis_angle, quat_multiply
 from rxr_bench.simulator import Readout
 from rxr_bench.task import DROP_PENALTY, EpisodeVars, twist_about_z
 from rxr_bench_plugins.tasks import gait as gait_module
@@ -47,6 +48,19 @@ def _score(task, sim, readouts: list[Readout], goal=None):
         rewards.append(float(outcome.reward[0]))
         outcomes.append(outcome)
     return rewards, outcomes
+
+
+def test_hot_path_helpers_compute_what_numpy_computes() -> None:
+    """``cross`` is ``np.cross`` bit for bit; ``finite`` is ``np.nan_to_num``, handing back
+    finite input itself instead of a copy."""
+    rng = np.random.default_rng(0)
+    a, b = rng.normal(size=(16, 3)), rng.normal(size=(16, 3))
+    assert np.array_equal(cross(a, b), np.cross(a, b))
+    assert np.array_equal(cross(a[0], b), np.cross(a[0], b))
+    bad = a.copy()
+    bad[2, 1], bad[3, 0] = np.nan, np.inf
+    assert np.array_equal(finite(bad), np.nan_to_num(bad))
+    assert finite(a) is a
 
 
 def test_twist_about_z_is_unwrapped_over_full_turns() -> None:

@@ -33,6 +33,8 @@ FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 CTRL = mujoco.mjtState.mjSTATE_CTRL.value
 CTRL_AND_XFRC = CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED.value
 SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+SERIAL_READOUT_MAX = 24
+"""Readouts of at most this many states run on the calling thread (see ``_sensors``)."""
 
 
 class MujocoSimulator(Simulator):
@@ -58,6 +60,7 @@ class MujocoSimulator(Simulator):
         self.nthread = max(0, int(nthread))
         self.datas = [mujoco.MjData(self.model) for _ in range(max(1, self.nthread))]
         self.pool = mujoco.rollout.Rollout(nthread=self.nthread)
+        self._serial = mujoco.rollout.Rollout(nthread=0)
         self.n_full = mujoco.mj_stateSize(self.model, FULLPHYSICS)
         nq, nv, nj = self.model.nq, self.model.nv, hand.n_joints
         self._qpos = slice(1, 1 + nq)
@@ -90,6 +93,7 @@ class MujocoSimulator(Simulator):
 
     def close(self) -> None:
         self.pool.close()
+        self._serial.close()
 
     def warning_counts(self) -> dict[str, int]:
         counts: dict[str, int] = {}
@@ -225,29 +229,44 @@ class MujocoSimulator(Simulator):
             q = full[..., self._qpos.start : self._qpos.start + nj] - self._offsets
         return StepResult(states=out, diverged=diverged, substep_object_z=z, substep_q=q)
 
+    def _sensors(self, states: np.ndarray) -> np.ndarray:
+        """Sensor values of B finite states (B, nsensordata): a one-step rollout records the
+        sensors of its initial state (computed by the step's mj_forward before integrating),
+        so this is mj_forward for the whole batch, in C. Small batches (an environment's
+        step, its resets) run on the calling thread: waking the pool costs more than it
+        saves below ~24 copies (16 copies: 0.25 ms serial against 0.33 ms on the pool)."""
+        batch = len(states)
+        sensordata = np.empty((batch, 1, self.model.nsensordata))
+        if batch == 0:
+            return sensordata[:, 0]
+        serial = batch <= SERIAL_READOUT_MAX or self.nthread == 0
+        pool, datas = (self._serial, self.datas[:1]) if serial else (self.pool, self.datas)
+        self.model.opt.disableflags &= ~SENSOR_OFF
+        try:
+            pool.rollout(
+                [self.model] * batch,
+                datas,
+                np.ascontiguousarray(states[:, : self.n_full]),
+                np.ascontiguousarray(states[:, None, self._setpoint] + self._offsets),
+                initial_warmstart=np.zeros((batch, self.model.nv)),
+                sensordata=sensordata,
+                nstep=1,
+                control_spec=CTRL,
+                skip_checks=True,
+            )
+        finally:
+            self.model.opt.disableflags |= SENSOR_OFF
+        return sensordata[:, 0]
+
     def _readout(self, states: np.ndarray) -> Readout:
         batch = states.shape[0]
         nj = self.hand.n_joints
         tip_force = np.full((batch, 5, 3), np.nan)
         non_tip = np.zeros(batch, dtype=int)
-        valid = np.flatnonzero(np.all(np.isfinite(states), axis=1))
-        if len(valid):
-            # A one-step rollout records the sensors of its initial state (computed by the
-            # step's mj_forward before integrating): mj_forward for the whole batch, in C,
-            # on the thread pool.
-            ctrl = states[valid][:, None, self._setpoint] + self._offsets
-            self.model.opt.disableflags &= ~SENSOR_OFF
-            try:
-                _, sensors = self.pool.rollout(
-                    self.model,
-                    self.datas,
-                    np.ascontiguousarray(states[valid, : self.n_full]),
-                    np.ascontiguousarray(ctrl),
-                    initial_warmstart=np.zeros((len(valid), self.model.nv)),
-                )
-            finally:
-                self.model.opt.disableflags |= SENSOR_OFF
-            sensors = sensors[:, 0]
+        finite = np.isfinite(states).all(axis=1)
+        valid = slice(None) if finite.all() else np.flatnonzero(finite)
+        sensors = self._sensors(states[valid])
+        if len(sensors):
             found = sensors[:, self._tip_sensor] > 0
             forces = sensors[:, self._tip_force_index].reshape(-1, 5, 3)
             tip_force[valid] = np.where(found[..., None], forces, 0.0)

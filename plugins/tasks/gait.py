@@ -38,6 +38,7 @@ import numpy as np
 
 from rxr_bench.errors import UsageError
 from rxr_bench.hand import HAND
+from rxr_bench.numeric import finite
 from rxr_bench.simulator import Readout
 from rxr_bench.task import DROP_PENALTY, MIN_TIPS_FOR_GRASP, EpisodeVars, Task
 
@@ -105,8 +106,8 @@ class Gait(Task):
         target = episodes.speed_target
         rotation = W_ROTATION * np.where(target > 0, target - np.abs(rate - target), rate)
         held = readout.tip_contact.sum(axis=-1) >= MIN_TIPS_FOR_GRASP
-        speed = np.linalg.norm(np.nan_to_num(readout.object_linvel), axis=-1)
-        drift = np.linalg.norm(np.nan_to_num(readout.object_pos - episodes.initial_pos), axis=-1)
+        speed = np.linalg.norm(finite(readout.object_linvel), axis=-1)
+        drift = np.linalg.norm(finite(readout.object_pos - episodes.initial_pos), axis=-1)
         penalty = (
             W_VELOCITY * speed
             + W_DRIFT * np.maximum(0.0, drift - DRIFT_FREE)
