@@ -27,10 +27,11 @@ ITERATIONS = 1 if short() else 2
 ROUNDS = 2 if short() else 3
 ENV_FLOOR, ENV_TARGET = 0.4, 0.5
 SB3_FLOOR, SB3_TARGET = 1.0, 2.0
-"""Issue 6 asks for 2x stable-baselines3; measured 1.65x (best of 3 rounds), with the
-environment alone at 2.7x: PPO spends ~78% of its time in the environment's step (whose
-physics costs more under the policy's noisy actions than under this benchmark's uniform
-ones), ~15% in torchrl's collector and policy, ~7% in updates."""
+"""Issue 6 asks for 2x stable-baselines3; measured 1.4-2.0x (best of rounds), with the
+environment alone at 2.4-3.2x in the same runs: PPO spends ~78% of its time in the
+environment's step (whose physics costs more under the policy's noisy actions than under
+this benchmark's uniform ones), the rest in torchrl's collector and the policy (~15%) and
+the updates (~7%)."""
 
 
 def _ours() -> float:
