@@ -239,7 +239,7 @@ class MujocoSimulator(Simulator):
         sensordata = np.empty((batch, 1, self.model.nsensordata))
         if batch == 0:
             return sensordata[:, 0]
-        serial = batch <= SERIAL_READOUT_MAX or self.nthread == 0
+        serial = batch <= SERIAL_READOUT_MAX
         pool, datas = (self._serial, self.datas[:1]) if serial else (self.pool, self.datas)
         self.model.opt.disableflags &= ~SENSOR_OFF
         try:
