@@ -27,7 +27,7 @@ from rxr_bench.task import ACTION_SCALE, EpisodeVars, Task
 from rxr_bench.transfer import TransferCurriculum
 
 PALMS = ("down", "up")
-ENV_ID_VERSION = 0
+ENV_ID_VERSION = 1
 """Bumped whenever a task, object, hand or simulator definition changes what an id computes."""
 OFFICIAL_TASKS = ["g2r", "gait", "reorient"]
 OFFICIAL_OBJECTS = ["L", "U", "cube", "cuboid", "cuboid_long", "cylinder", "sphere"]

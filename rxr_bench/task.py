@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -102,6 +103,18 @@ class StepOutcome:
     dropped: np.ndarray
     orientation_error: np.ndarray
     rotation_z: np.ndarray
+
+
+@dataclass
+class EpisodeScore:
+    """What :meth:`Task.score_sequence` finds for each copy."""
+
+    returns: np.ndarray
+    dropped: np.ndarray
+    rotation_z: np.ndarray
+    """Accumulated rotation about z before the drop (or at the end)."""
+    steps: np.ndarray
+    """Steps scored (the drop step included)."""
 
 
 class Task(ABC):
@@ -200,6 +213,36 @@ class Task(ABC):
         episodes.previous_error = error
         episodes.steps = episodes.steps + 1
         return StepOutcome(reward, success, dropped, error, episodes.rotation_z.copy())
+
+    def score_sequence(
+        self,
+        readouts: Sequence[Readout],
+        dt: float,
+        goal: np.ndarray | None = None,
+        gravity_sign: float = 1.0,
+    ) -> EpisodeScore:
+        """Score recorded (or synthetic) readouts as one episode per copy: ``readouts[0]`` is
+        the start, each later readout one control step. A copy's episode ends at its drop (the
+        drop step scored, nothing after) or after ``episode_steps`` steps, as in training.
+        The reward is a function of readouts, so rollouts can be rescored under another
+        version of a task, and behaviours can be ranked without a simulator."""
+        first = readouts[0]
+        goal = first.object_quat if goal is None else np.asarray(goal, dtype=float)
+        episodes = EpisodeVars.start(first, goal, self.target_speed)
+        n = len(first.q)
+        returns, rotation = np.zeros(n), np.zeros(n)
+        done, dropped = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        steps = np.zeros(n, dtype=int)
+        for readout in readouts[1 : self.episode_steps + 1]:
+            outcome = self.evaluate(readout, episodes, gravity_sign, np.zeros(n, bool), dt)
+            active = ~done
+            returns[active] += outcome.reward[active]
+            steps[active] += 1
+            keep = active & ~outcome.dropped
+            rotation[keep] = outcome.rotation_z[keep]
+            dropped |= active & outcome.dropped
+            done |= outcome.dropped | (self.terminate_on_success & outcome.success)
+        return EpisodeScore(returns=returns, dropped=dropped, rotation_z=rotation, steps=steps)
 
     def drop_reward(self, episodes: EpisodeVars) -> np.ndarray:
         """Reward on the step that drops the object (``episodes.steps`` counts the steps

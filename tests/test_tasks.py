@@ -127,7 +127,102 @@ def test_gait_dropping_always_costs_more_than_staying(sim) -> None:
         drop = float(task.drop_reward(episodes)[0])
         assert drop == pytest.approx(DROP_PENALTY - cap * remaining)
         assert drop < -cap * remaining  # worse than the worst way of staying still
-    assert load_task("gait").version == get_registry().get("task", "gait").version == "2"
+    assert load_task("gait").version == get_registry().get("task", "gait").version == "3"
+
+
+# -- gait v3: what one episode ranks -------------------------------------------------------
+def _sequence(start: Readout, angles: np.ndarray, tips: np.ndarray, drop_at: int | None = None):
+    """Synthetic readouts: the grasp's readout with the object turned to ``angles[k]`` about z
+    and ``tips[k]`` fingertips touching; from ``drop_at`` on, the object 5 cm lower."""
+    readouts = []
+    for k, (angle, touching) in enumerate(zip(angles, tips, strict=True)):
+        r = start[0:1]
+        r = Readout(
+            **{name: np.array(getattr(r, name), copy=True) for name in r.__dataclass_fields__}
+        )
+        r.object_quat = quat_multiply(
+            quat_from_axis_angle(np.array([0.0, 0.0, 1.0]), np.array([angle])), r.object_quat
+        )
+        r.tip_contact[:] = np.arange(5) < touching
+        r.object_linvel[:] = 0.0
+        r.object_angvel[:] = 0.0
+        r.non_tip_contact[:] = 0
+        if drop_at is not None and k >= drop_at:
+            r.object_pos[:, 2] -= 0.05
+        readouts.append(r)
+    return readouts
+
+
+def _gaiting(speed: float, steps: int, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """A gait at ``speed`` rad/s on average with a re-grasp every 2 s: for two steps of every
+    twenty only two fingertips touch (the alive bonus lost) while the object slips back
+    0.02 rad, and the other steps turn it a little faster to keep the mean."""
+    rates = np.empty(steps)
+    tips = np.full(steps + 1, 3)
+    for k in range(steps):
+        regrasp = k % 20 in (18, 19)
+        rates[k] = -0.02 if regrasp else (speed * dt * 20 + 0.04) / 18
+        tips[k + 1] = 2 if regrasp else 3
+    return np.concatenate([[0.0], np.cumsum(rates)]), tips
+
+
+def test_gait_v3_ranks_drop_hold_twist_and_gaiting_within_one_episode(sim) -> None:
+    """dropping < holding still < the best in-grasp twist (2 rad, the fingers' reach, then
+    stillness) < sustained rotation at the real hand's speeds with re-grasps, each by a
+    margin; scored directly from synthetic readout sequences."""
+    task = load_task("gait")
+    dt = sim.hand.control_dt
+    steps = task.episode_steps
+    start = sim.readout(sim.initial_state())
+    three = np.full(steps + 1, 3)
+    still = np.zeros(steps + 1)
+
+    def score(angles, tips, drop_at=None):
+        return task.score_sequence(_sequence(start, angles, tips, drop_at), dt)
+
+    dropped = score(still, three, drop_at=steps // 4)
+    hold = score(still, three)
+    twist_angles = np.minimum(np.arange(steps + 1) * 0.5 * dt, 2.0)  # 2 rad at 0.5 rad/s
+    twist = score(twist_angles, three)
+    steady = score(np.arange(steps + 1) * 0.3 * dt, three)  # 0.3 rad/s, three tips
+    slow_gait = score(*_gaiting(0.25, steps, dt))
+    fast_gait = score(*_gaiting(0.44, steps, dt))
+    assert dropped.dropped[0] and not hold.dropped[0]
+    assert twist.rotation_z[0] == pytest.approx(2.0)
+    assert slow_gait.rotation_z[0] == pytest.approx(0.25 * steps * dt, rel=0.02)
+    r = {
+        name: float(s.returns[0])
+        for name, s in [("drop", dropped), ("hold", hold), ("twist", twist), ("steady", steady),
+                        ("slow_gait", slow_gait), ("fast_gait", fast_gait)]
+    }  # fmt: skip
+    assert r["drop"] + 10 < r["hold"] < r["twist"] - 10
+    assert r["twist"] + 10 < r["slow_gait"] < r["fast_gait"]
+    assert r["twist"] + 20 < r["steady"]
+    # At version 2's 10 s the slow gait (2.5 rad, minus its re-grasps) and the twist (2 rad)
+    # would be within 5 of each other; at 20 s the gait's rotation is 2.5 times the twist's.
+    assert (r["slow_gait"] - r["hold"]) > 2.3 * (r["twist"] - r["hold"])
+
+
+def test_rescoring_a_recorded_rollout_gives_the_environments_returns(sim) -> None:
+    """A rollout recorded on the simulator (random setpoint changes from the grasp), rescored
+    from its readouts, has the return and drop the environment paid out: the reward is a
+    function of readouts alone."""
+    from rxr_bench.envs import EpisodeBatch
+
+    task = load_task("gait")
+    batch = EpisodeBatch(task, sim, 4, "down", None)
+    batch.reset(np.arange(4), np.random.default_rng(0))
+    rng = np.random.default_rng(1)
+    readouts, paid = [batch.readout], np.zeros(4)
+    done = np.zeros(4, dtype=bool)
+    for _ in range(40):
+        reward, info = batch.step(rng.uniform(-1, 1, size=(4, sim.hand.n_joints)))
+        readouts.append(batch.readout)
+        paid[~done] += reward[~done]
+        done |= info["terminated"]
+    score = task.score_sequence(readouts, sim.hand.control_dt)
+    assert np.allclose(score.returns, paid)
+    assert np.array_equal(score.dropped, done)
 
 
 @pytest.mark.parametrize("name", ["g2r", "reorient"])

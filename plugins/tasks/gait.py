@@ -1,6 +1,7 @@
 """Finger-gaiting: rotate the object about the hand's z axis (paper sec. 5.1).
 
-Reward per control step (0.1 s), the paper's terms plus what keeps a grasp worth holding:
+Reward per control step (0.1 s) over a 20-s episode, the paper's terms plus what keeps a
+grasp worth holding:
 
     r = W_ROTATION * clip(dpsi, -ROTATION_CLIP, ROTATION_CLIP) / dt     rotation about +z
       + ALIVE * 1[>= 3 fingertips touch]                                 holding pays
@@ -15,7 +16,23 @@ so dropping always costs more than staying, however the grasp is doing: staying 
 most PENALTY_CAP per step (and earns the rotation), dropping forfeits that much for every
 remaining step and 10 more.
 
-Version 2 (this): penalties capped and the drop forfeits the remaining steps. Version 1 paid
+Version 3 (this): what one episode ranks is gaiting's. Within one episode the task ranks
+dropping < holding still < the best in-grasp twist (turn as far as the fingers reach, about
+2 rad, then hold) < sustained rotation at the real hand's speed (0.25-0.44 rad/s) with
+re-grasps (tests/test_tasks.py scores synthetic sequences of each, and rollouts recorded on
+the simulator). Two changes from version 2 make the last step of that ranking decisive:
+
+- episodes last 20 s instead of 10 s. A twist earns a fixed amount (the fingers' reach,
+  ~2 rad, measured: 1.94 rad on the cube) however long the episode; sustained rotation
+  earns in proportion to time. At 10 s, gaiting at 0.2 rad/s earned what the twist did and
+  at 0.25 rad/s 29 % more rotation reward; at 20 s gaiting at 0.25 rad/s earns 2.6 times the
+  twist's rotation reward (5 rad against 1.94), so re-grasping is what the episode pays for;
+- the rotation rate is rewarded up to 0.6 rad/s (was 1 rad/s): above the real hand's
+  fastest turn (0.44 rad/s), so no real-hand gait is clipped, and a flick that turns the
+  object faster than a gait ever would (the brittle twists the version 2 policies learned)
+  earns nothing extra for the risk it takes.
+
+Version 2: penalties capped and the drop forfeits the remaining steps. Version 1 paid
 a flat -10 on a drop with uncapped penalties; measured with a random policy of the initial
 action noise on the cube, the drift penalty alone averaged -0.25 per step against +0.15 of
 alive bonus, so ending an episode early paid, and PPO learned to drop the object sooner
@@ -24,7 +41,7 @@ alive bonus, so ending an episode early paid, and PPO learned to drop the object
 Checked against a prototype's failure modes (tests/test_tasks.py replays each):
 - "twist ~1 rad then crash paid more than holding on": a 1 rad twist earns at most 10, then
   the drop costs 10 and forfeits the alive bonus of the remaining steps, so over an episode
-  holding still (~+20) beats twisting and dropping (~+2), and gaiting beats both;
+  holding still (~+40) beats twisting and dropping (~+2), and gaiting beats both;
 - "holding still scored worse than twisting because of the drift penalty on slow creep":
   drift within DRIFT_FREE (1 cm) is free, so a grasp that creeps a few millimetres still
   earns the full alive bonus;
@@ -42,13 +59,13 @@ from rxr_bench.numeric import finite
 from rxr_bench.simulator import Readout
 from rxr_bench.task import DROP_PENALTY, MIN_TIPS_FOR_GRASP, EpisodeVars, Task
 
-ROTATION_CLIP = 0.1
-"""rad per step: rotation rate is rewarded up to 1 rad/s (the paper's real hand turned at
+ROTATION_CLIP = 0.06
+"""rad per step: rotation rate is rewarded up to 0.6 rad/s (the paper's real hand turned at
 0.24-0.44 rad/s), so flicking the object earns no more than turning it steadily."""
 W_ROTATION = 1.0
 ALIVE = 0.2
-"""Per step while at least three fingertips touch: 20 over a 10 s episode, twice what a 1 rad
-twist earns, so staying in a good grasp pays."""
+"""Per step while at least three fingertips touch: 40 over a 20-s episode, twice what the
+best in-grasp twist (~2 rad) earns, so staying in a good grasp pays."""
 W_VELOCITY = 2.0
 """Per m/s of object speed: -0.1 at 5 cm/s, the speed of a slipping object."""
 DRIFT_FREE = 0.01
@@ -58,8 +75,11 @@ W_NON_TIP = 0.1
 PENALTY_CAP = 0.2
 """Most the three penalties take per step together: the alive bonus, so a held step never
 scores below its rotation term."""
-EPISODE_STEPS = 100
-"""10 s at 10 Hz: long enough for about half a revolution at the real hand's speed."""
+EPISODE_STEPS = 200
+"""20 s at 10 Hz: 5-9 rad at the real hand's speed (0.25-0.44 rad/s), 2.6-4.5 times what the
+fingers' reach allows without a re-grasp (version 2: 10 s, where a 2-rad twist earned what
+gaiting at 0.2 rad/s did). Every reset and evaluation state holds the object this long
+under constant setpoints (:mod:`rxr_bench.resets`)."""
 
 
 MAX_TARGET_SPEED = ROTATION_CLIP / HAND.control_dt
@@ -78,7 +98,7 @@ class Gait(Task):
     """
 
     name = "gait"
-    version = "2"
+    version = "3"
     episode_steps = EPISODE_STEPS
 
     def __init__(self, target_speed: float = 0.0, transfer: bool = False) -> None:
