@@ -45,6 +45,15 @@ CLOSE_TIME = 0.4
 SETTLE_TIME = 0.6
 DROP_MARGIN = 0.04
 """The object counts as dropped once its centre is this far below its initial height (m)."""
+PLACEMENT_SHIFT = 0.002
+"""Largest placement error of a trial's object (m, along x and y; uniform): a person placing
+an object into the open hand is off by a few millimetres, and 2 mm is a sixth of the
+fingers' squeeze (``SQUEEZE``), so the hand still closes into the same kind of grasp."""
+PLACEMENT_YAW = 0.05
+"""Largest placement error of a trial's object about z (rad, ~3°; uniform): small beside
+the 72° between fingers, so every finger still finds the face it was designed for."""
+PLACEMENT_SEED = 60_000
+"""Trial ``i``'s placement error is drawn from ``default_rng([PLACEMENT_SEED, i])``."""
 
 
 @dataclass(frozen=True)
@@ -100,6 +109,17 @@ def best_placement(geometry: ObjectGeometry, hand: HandSpec = HAND) -> tuple[flo
                     best = (score, (yaw, ox, oy))
     assert best is not None
     return best[1]
+
+
+def placed(design: GraspDesign, trial: int) -> GraspDesign:
+    """``design`` with trial ``trial``'s placement error: the object shifted by up to
+    ``PLACEMENT_SHIFT`` and turned by up to ``PLACEMENT_YAW`` before the hand closes (as a
+    person never places the object twice the same way); the fingers close as designed."""
+    rng = np.random.default_rng([PLACEMENT_SEED, trial])
+    dx, dy = rng.uniform(-PLACEMENT_SHIFT, PLACEMENT_SHIFT, size=2)
+    dyaw = rng.uniform(-PLACEMENT_YAW, PLACEMENT_YAW)
+    x, y, z = design.object_pos
+    return replace(design, object_pos=(x + dx, y + dy, z), object_yaw=design.object_yaw + dyaw)
 
 
 def design_grasp(geometry: ObjectGeometry, hand: HandSpec = HAND) -> GraspDesign:

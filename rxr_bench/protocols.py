@@ -26,10 +26,26 @@ from rxr_bench.task import Task
 class EpisodePlan:
     """Episodes a protocol needs: the first ``starts`` states of the evaluation set (all when
     None), each run for ``horizon`` control steps (the task's episode length when None) or
-    until it terminates."""
+    until it terminates. With ``from_grasp``, episode ``i`` starts instead from the start
+    grasp placed with trial ``i``'s seeded error (:meth:`Simulator.placed_grasp`), as trials
+    on the real hand do."""
 
     starts: int | None = None
     horizon: int | None = None
+    from_grasp: bool = False
+
+
+def plan_starts(
+    plan: EpisodePlan, task: Task, sim: Simulator, eval_set: EvalSet
+) -> tuple[np.ndarray, np.ndarray]:
+    """The start states and goals of ``plan``'s episodes."""
+    if plan.from_grasp:
+        count = plan.starts if plan.starts is not None else len(eval_set)
+        states = np.stack([sim.placed_grasp(i) for i in range(count)])
+        root_quat = sim.object_pose(sim.initial_state())[1]
+        return states, task.goal_for(root_quat, np.random.default_rng(0), count)
+    count = len(eval_set) if plan.starts is None else min(plan.starts, len(eval_set))
+    return eval_set.states[:count], eval_set.goals[:count]
 
 
 @dataclass
@@ -83,17 +99,13 @@ def run_episodes(
     planned evaluation states; returns :class:`EpisodeRecords`. With a ``recorder``, every
     episode is recorded to MCAP under ``label``."""
     sim.set_gravity(STANDARD_GRAVITY)  # full gravity, whatever a curriculum left it at
-    count = len(eval_set) if plan.starts is None else min(plan.starts, len(eval_set))
+    starts, goals = plan_starts(plan, task, sim, eval_set)
+    count = len(starts)
     horizon = plan.horizon if plan.horizon is not None else task.episode_steps
     batch = EpisodeBatch(task, sim, count, "down", None)
-    batch.reset(
-        np.arange(count),
-        np.random.default_rng(0),
-        states=eval_set.states[:count],
-        goals=eval_set.goals[:count],
-    )
+    batch.reset(np.arange(count), np.random.default_rng(0), states=starts, goals=goals)
     if recorder is not None:
-        recorder.begin(label, eval_set.states[:count], eval_set.goals[:count], batch.readout)
+        recorder.begin(label, starts, goals, batch.readout)
     returns = np.zeros(count)
     done = np.zeros(count, dtype=bool)
     success = np.zeros(count, dtype=bool)

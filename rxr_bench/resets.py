@@ -14,9 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from rxr_bench.simulator import Simulator
+from rxr_bench.task import Task, fallen
 
 HOLD_SECONDS = 2.0
 """Paper: hold the action for 2 s of simulation (1000 steps of 2 ms)."""
+HOLD_CHECK_VERSION = "1"
+"""Version of what :class:`StabilityCheck` computes (cached hold results carry it)."""
 CHECK_CHUNK_PERIODS = 5
 """The hold runs in chunks of this many control periods; a candidate whose object has
 dropped by the end of a chunk is rejected without simulating the rest (the result is the
@@ -49,15 +52,28 @@ class ResetSource(ABC):
 
 @dataclass(frozen=True)
 class StabilityCheck:
-    """The paper's check, plus an optional stricter end-of-hold speed limit.
+    """The paper's check, plus an optional stricter end-of-hold speed limit, or the episode
+    check that start states must pass.
 
     A state held at its target for ``seconds`` is stable when the object's centre never falls
     below the grasp's drop height at any control period boundary (and, with
-    ``speed_limit``, moves slower than that, in m/s, at the end of the hold).
+    ``speed_limit``, moves slower than that, in m/s, at the end of the hold). With
+    ``episode_rule`` the drop is judged by the tasks' own rule instead
+    (:func:`rxr_bench.task.fallen`: the centre has moved ``DROP_MARGIN`` down from where the
+    state started), so a state that passes holds a whole episode under constant setpoints
+    exactly as the task would see it (:func:`episode_check`).
     """
 
     seconds: float = HOLD_SECONDS
     speed_limit: float | None = None
+    episode_rule: bool = False
+
+    @property
+    def tag(self) -> str:
+        """What identifies the check's result (cached hold results are keyed by it)."""
+        rule = "episode" if self.episode_rule else "grasp"
+        speed = f"-v{self.speed_limit:g}" if self.speed_limit is not None else ""
+        return f"{rule}-{self.seconds:g}s{speed}-c{HOLD_CHECK_VERSION}"
 
     def periods(self, sim: Simulator) -> int:
         return round(self.seconds / sim.hand.control_dt)
@@ -67,6 +83,7 @@ class StabilityCheck:
         states = sim.check_states(states)
         targets = sim.controller_targets(states)  # no contact solve needed for the hold
         alive = np.ones(len(states), dtype=bool)
+        start_height = sim.object_pose(states)[0][:, 2]
         current = states.copy()
         remaining = self.periods(sim)
         chunk = CHECK_CHUNK_PERIODS if early_exit else remaining
@@ -75,7 +92,11 @@ class StabilityCheck:
             index = np.flatnonzero(alive)
             result = sim.step(current[index], np.repeat(targets[index, None], count, axis=1))
             heights = np.nan_to_num(sim.object_pose(result.states)[0][..., 2], nan=-np.inf)
-            ok = ~result.diverged & np.all(heights >= sim.grasp.drop_height, axis=1)
+            if self.episode_rule:
+                fell = fallen(heights, start_height[index, None])  # palm down, as every start
+                ok = ~result.diverged & ~np.any(fell, axis=1)
+            else:
+                ok = ~result.diverged & np.all(heights >= sim.grasp.drop_height, axis=1)
             alive[index] = ok
             current[index[ok]] = result.states[ok, -1]
             remaining -= count
@@ -84,3 +105,9 @@ class StabilityCheck:
             speed = np.linalg.norm(sim.readout(current[index]).object_linvel, axis=-1)
             alive[index] = speed < self.speed_limit
         return alive
+
+
+def episode_check(task: Task, sim: Simulator) -> StabilityCheck:
+    """The check every handed-out start state passes: constant setpoints for the task's whole
+    episode, judged by the task's drop rule."""
+    return StabilityCheck(task.episode_steps * sim.hand.control_dt, episode_rule=True)

@@ -29,20 +29,18 @@ class ResolvedRun:
 
     request: RunRequest
     method: Registered
-    reset_source: Registered
+    reset_source: Registered | None
+    """None for a reference policy, which trains nothing."""
     pretraining: Registered | None
     task: Registered
     object: Registered
     simulator: Registered
 
     def components(self) -> dict[str, Registered]:
-        parts = {
-            "method": self.method,
-            "reset_source": self.reset_source,
-            "task": self.task,
-            "object": self.object,
-            "simulator": self.simulator,
-        }
+        parts = {"method": self.method}
+        if self.reset_source is not None:
+            parts["reset_source"] = self.reset_source
+        parts.update(task=self.task, object=self.object, simulator=self.simulator)
         if self.pretraining is not None:
             parts["pretraining"] = self.pretraining
         return parts
@@ -100,15 +98,19 @@ def resolve_run(registry: Registry, request: RunRequest) -> ResolvedRun:
     simulator = registry.entry("simulator", request.simulator)
     spec = method.spec
     assert isinstance(spec, MethodSpec)
-    reset_source = _method_part(registry, method, "reset_source", spec.reset_source)
+    reset_source = (
+        _method_part(registry, method, "reset_source", spec.reset_source)
+        if spec.reset_source is not None
+        else None
+    )
     pretraining = (
         _method_part(registry, method, "pretraining", spec.pretraining)
         if spec.pretraining is not None
         else None
     )
-    assert isinstance(reset_source.spec, ResetSourceSpec)
-    served = reset_source.spec.tasks
-    if served and request.task not in served:
+    assert reset_source is None or isinstance(reset_source.spec, ResetSourceSpec)
+    served = reset_source.spec.tasks if reset_source is not None else ()
+    if reset_source is not None and served and request.task not in served:
         raise UsageError(
             f"method '{spec.name}' cannot run task '{request.task}': its reset source "
             f"'{reset_source.spec.name}' serves only {', '.join(served)}"

@@ -45,8 +45,10 @@ from rxr_bench.evalset import build_eval_set
 from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
 from rxr_bench.pretraining import PretrainContext, Pretrainer
+from rxr_bench.progress import Progress
 from rxr_bench.protocols import Protocol, evaluate_protocols
 from rxr_bench.recording import Recorder
+from rxr_bench.reference import Policy, reference_policy
 from rxr_bench.resets import ResetSource
 from rxr_bench.resolve import ResolvedRun, RunRequest, resolve_run
 from rxr_bench.torch_env import RxrTorchEnv
@@ -224,20 +226,36 @@ class Run:
         net.load_state_dict(state["net"])
         return net
 
+    def reference_policy(self) -> str | None:
+        """The reference policy the run's method evaluates instead of training, if any."""
+        request = RunRequest(**self.config()["request"])
+        spec = get_registry().get("method", request.method)
+        return getattr(spec, "reference_policy", None)
+
+    def policy(self, task, sim) -> tuple[Policy, int]:
+        """The run's deterministic policy (numpy observations -> actions) and the training
+        steps behind it: the checkpoint's mean action, or the method's reference policy."""
+        request = RunRequest(**self.config()["request"])
+        reference = self.reference_policy()
+        if reference is not None:
+            return reference_policy(reference, sim.hand.n_joints, request.seed), 0
+        state = self.load_checkpoint()
+        return deterministic(self.load_net(task, sim, state)), int(state["steps"])
+
     def evaluate_checkpoint(self, record: Path | None = None) -> dict[str, Any]:
-        """Evaluate the run's latest checkpoint (as ``rxr-bench evaluate`` does), recording
-        the episodes to ``record`` (MCAP) when given."""
+        """Evaluate the run's latest checkpoint, or its reference policy (as ``rxr-bench
+        evaluate`` does), recording the episodes to ``record`` (MCAP) when given."""
         config = self.config()
-        if not self.checkpoint.exists():
-            raise UsageError(f"{self.directory} has no checkpoint.pt to evaluate")
         request = RunRequest(**config["request"])
         budget = Budget(**config["budget"])
         resolve_run(get_registry(), request).require_built()
         sim = self._simulator(request)
         try:
             task = load_task(request.task, request.task_options)
-            net = self.load_net(task, sim)
-            return evaluate_run(net, task, sim, request, budget, self.progress, record, config)
+            policy, _ = self.policy(task, sim)
+            return evaluate_policy(
+                policy, task, sim, request, budget, self.progress, record, config
+            )
         finally:
             sim.close()
 
@@ -263,6 +281,8 @@ class Run:
     def _stages(self, resolved: ResolvedRun, budget: Budget) -> dict[str, Any]:
         request = resolved.request
         torch.manual_seed(request.seed)
+        if resolved.reset_source is None:
+            return self._reference_stages(resolved, budget)
         sim = self._simulator(request)
         try:
             task = load_task(request.task, request.task_options)
@@ -342,36 +362,53 @@ class Run:
             "evaluation": evaluation,
         }
 
+    def _reference_stages(self, resolved: ResolvedRun, budget: Budget) -> dict[str, Any]:
+        """A reference policy: nothing to train, the same evaluation as every method."""
+        request = resolved.request
+        sim = self._simulator(request)
+        try:
+            task = load_task(request.task, request.task_options)
+            self._stage("evaluate")
+            policy, _ = self.policy(task, sim)
+            evaluation = evaluate_policy(
+                policy, task, sim, request, budget, self.progress, self.record, self.config()
+            )
+            self.write_curve([])
+            self.write_evaluation(evaluation)
+        finally:
+            sim.close()
+        return {
+            "run_dir": str(self.directory),
+            "method": request.method,
+            "task": request.task,
+            "object": request.object,
+            "simulator": request.simulator,
+            "seed": request.seed,
+            "budget": budget.name,
+            "train_steps_done": 0,
+            "train_seconds": 0.0,
+            "final_curve_row": None,
+            "evaluation": evaluation,
+        }
+
     def _stage(self, name: str) -> None:
         if self.log:
             print(f"rxr-bench run: {name} ({self.directory})", file=sys.stderr, flush=True)
 
     def _train(self, trainer: PPOTrainer, budget: Budget) -> None:
-        bar = None
-        if self.progress:
-            from tqdm import tqdm
-
-            bar = tqdm(
-                total=budget.train_steps,
-                initial=trainer.steps,
-                desc="train",
-                unit="step",
-                leave=False,
-            )
+        bar = Progress(
+            budget.train_steps, "train", "step", initial=trainer.steps, enabled=self.progress
+        )
 
         def on_iteration(t: PPOTrainer, row: dict[str, float]) -> None:
             self.write_curve(t.curve)
-            if bar is not None:
-                bar.n = min(t.steps, budget.train_steps)
-                bar.set_postfix(ret=f"{row['mean_return']:.2f}", refresh=False)
-                bar.refresh()
+            bar.update_to(min(t.steps, budget.train_steps), ret=f"{row['mean_return']:.2f}")
 
         try:
             self.write_curve(trainer.curve)
             trainer.train(on_iteration)
         finally:
-            if bar is not None:
-                bar.close()
+            bar.close()
 
 
 def load_protocols(task: str) -> list[Protocol]:
@@ -392,7 +429,16 @@ def load_protocols(task: str) -> list[Protocol]:
     return protocols
 
 
-@torch.no_grad()
+def deterministic(net: ActorCritic) -> Policy:
+    """The actor's deterministic policy (the squashed mean action) on numpy observations."""
+
+    @torch.no_grad()
+    def policy(observations: np.ndarray) -> np.ndarray:
+        return net.actor.mean_action(torch.from_numpy(observations)).numpy()
+
+    return policy
+
+
 def evaluate_run(
     net: ActorCritic,
     task,
@@ -403,14 +449,25 @@ def evaluate_run(
     record: Path | None = None,
     metadata: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Every applicable protocol on the task's evaluation set, with the deterministic policy.
+    """Every applicable protocol on the task's evaluation set, with the net's deterministic
+    policy: a function of the weights and the evaluation set alone."""
+    return evaluate_policy(deterministic(net), task, sim, request, budget, progress, record,
+                           metadata)  # fmt: skip
 
-    A function of the weights and the evaluation set alone: the run's seed plays no part."""
+
+@torch.no_grad()
+def evaluate_policy(
+    policy: Policy,
+    task,
+    sim,
+    request: RunRequest,
+    budget: Budget,
+    progress: bool = False,
+    record: Path | None = None,
+    metadata: dict[str, Any] | None = None,
+) -> dict[str, Any]:
+    """Every applicable protocol on the task's evaluation set, with ``policy``."""
     eval_set = build_eval_set(sim, task, request.object, budget, progress=progress)
-
-    def policy(observations: np.ndarray) -> np.ndarray:
-        return net.actor.mean_action(torch.from_numpy(observations)).numpy()
-
     protocols = load_protocols(request.task)
     recorder = None
     if record is not None:

@@ -23,7 +23,7 @@ import numpy as np
 
 from rxr_bench.errors import UsageError
 from rxr_bench.geometry import ObjectGeometry
-from rxr_bench.grasp import CLOSE_TIME, SETTLE_TIME, GraspDesign, design_grasp
+from rxr_bench.grasp import CLOSE_TIME, SETTLE_TIME, GraspDesign, design_grasp, placed
 from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.numeric import finite
 
@@ -281,7 +281,13 @@ class Simulator(ABC):
 
     @cached_property
     def _initial_state(self) -> np.ndarray:
-        design = self.grasp
+        final = self.settle_grasp(self.grasp)
+        final.setflags(write=False)
+        return final
+
+    def settle_grasp(self, design: GraspDesign) -> np.ndarray:
+        """The state a grasp design ends in: fingers open around the placed object, closed
+        with gravity off, then held with gravity on (:mod:`rxr_bench.grasp`)."""
         state = self.make_state(
             design.q_open,
             np.asarray(design.object_pos),
@@ -303,9 +309,13 @@ class Simulator(ABC):
             self.set_gravity(gravity)
         if result.diverged[0]:
             raise RuntimeError(f"{self.name}: the {self.geometry.name} grasp diverged")
-        final = result.states[0, -1].copy()
-        final.setflags(write=False)
-        return final
+        return result.states[0, -1].copy()
+
+    def placed_grasp(self, trial: int) -> np.ndarray:
+        """The start grasp of trial ``trial`` of a real-hand style protocol: the documented
+        grasp closed on an object placed with that trial's seeded error
+        (:func:`rxr_bench.grasp.placed`)."""
+        return self.settle_grasp(placed(self.grasp, trial))
 
     def initial_state(self) -> np.ndarray:
         """The object's documented initial grasp (see :mod:`rxr_bench.grasp`), settled in

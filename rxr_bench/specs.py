@@ -197,7 +197,8 @@ class ObjectSpec(ComponentSpec):
 
 @dataclass(frozen=True, kw_only=True)
 class MethodSpec(ComponentSpec):
-    """A named combination of a reset source and an optional pretraining scheme.
+    """A named combination of a reset source and an optional pretraining scheme, or a
+    reference policy that learns nothing (``hold``, ``random``: :mod:`rxr_bench.reference`).
 
     A method is pure composition, so its factory may be ``None`` and it is still runnable
     once the components it names are built.
@@ -205,9 +206,21 @@ class MethodSpec(ComponentSpec):
 
     kind: ClassVar[str] = "method"
     factory: Callable[..., Any] | str | None = None
-    reset_source: str
+    reset_source: str | None = None
     pretraining: str | None = None
     reset_source_options: dict[str, Any] = field(default_factory=dict)
+    reference_policy: str | None = None
+    """A reference policy evaluated instead of training (no reset source, no pretraining)."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.reference_policy is None and self.reset_source is None:
+            raise PluginError(f"method {self.name!r} needs a reset source (or a reference policy)")
+        if self.reference_policy is not None and (self.reset_source or self.pretraining):
+            raise PluginError(
+                f"method {self.name!r}: a reference policy trains nothing, so it takes no "
+                "reset source or pretraining"
+            )
 
     @property
     def built(self) -> bool:

@@ -14,8 +14,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-import torch
-
 from rxr_bench.build import parse_options
 from rxr_bench.envs import load_task
 from rxr_bench.errors import RxrBenchError, UsageError
@@ -67,8 +65,7 @@ def evaluate_on_target(
     task = load_task(request.task, request.task_options)
     sim = run._simulator(request)
     try:
-        state = run.load_checkpoint()
-        net = run.load_net(task, sim, state)
+        policy, checkpoint_steps = run.policy(task, sim)
     finally:
         sim.close()
     context = TargetContext(request.simulator, request.object, request.task)
@@ -77,10 +74,6 @@ def evaluate_on_target(
         raise RxrBenchError(
             f"hardware target '{target_name}' factory returned {type(target).__name__}"
         )
-
-    @torch.no_grad()
-    def policy(observation):
-        return net.actor.mean_action(torch.from_numpy(observation)).numpy()
 
     path = target_result_path(run_dir, target_name, protocol)
     record: dict[str, Any] = {
@@ -92,7 +85,7 @@ def evaluate_on_target(
             "trial_seconds": trial_seconds,
         },
         "run": {"request": config["request"], "budget": config["budget"]["name"]},
-        "checkpoint_steps": int(state["steps"]),
+        "checkpoint_steps": checkpoint_steps,
         "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "git_commit": git_commit(),
         "command": " ".join(sys.argv),

@@ -199,7 +199,7 @@ def test_gait_v3_ranks_drop_hold_twist_and_gaiting_within_one_episode(sim) -> No
     assert r["twist"] + 10 < r["slow_gait"] < r["fast_gait"]
     assert r["twist"] + 20 < r["steady"]
     # At version 2's 10 s the slow gait (2.5 rad, minus its re-grasps) and the twist (2 rad)
-    # would be within 5 of each other; at 20 s the gait earns twice what the twist does beyond holding.
+    # would be within 5 of each other; at 20 s the gait earns twice the twist's gain.
     assert (r["slow_gait"] - r["hold"]) > 2 * (r["twist"] - r["hold"])
 
 

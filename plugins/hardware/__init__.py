@@ -44,6 +44,7 @@ def register_hardware_targets(register: Callable[[HardwareTargetSpec], None]) ->
             name="sim",
             description="Plain simulation through the hardware loop: no sim-to-real limits",
             factory="rxr_bench_plugins.hardware.sim2real:plain_sim",
+            version="2",
         )
     )
     register(
@@ -51,6 +52,7 @@ def register_hardware_targets(register: Callable[[HardwareTargetSpec], None]) ->
             name="sim2real",
             description="Simulated stand-in with the real hand's latency, speed and torque limits",
             factory="rxr_bench_plugins.hardware.sim2real:sim2real",
+            version="2",
             options=SIM2REAL_OPTIONS,
         )
     )

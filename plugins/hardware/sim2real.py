@@ -20,7 +20,8 @@ The values and our readings of what the paper leaves open live in
 
 The ``sim`` target is the same loop with every limit off: the plain-simulation column that
 the sim-to-real gap is measured against. Trials are consecutive, each homing to the object's
-documented start grasp (the simulator re-settles it under the trial's friction and offsets);
+documented start grasp placed with trial ``i``'s error, as the ``revolutions`` protocol's
+trial ``i`` is (the simulator settles it under the trial's friction and offsets);
 the random draws of trial ``i`` come from ``seed`` and ``i`` alone, so a rerun repeats it.
 Revolutions come from the simulated object: the accumulated twist about +z before the object
 falls ``DROP_MARGIN`` below its start (the task's drop rule).
@@ -113,7 +114,7 @@ class SimulatedHand(HardwareTarget):
         self.sim = build_simulator(
             get_registry(), self.context.simulator, self.context.object, homing, options
         )
-        self.state = self.sim.initial_state()[None].copy()
+        self.state = self.sim.placed_grasp(trial)[None]
         self.sim.set_servo_limits(params.velocity_limit, params.latency)
         self.diverged = False
         self.steps = 0

@@ -1,4 +1,5 @@
-"""Built-in methods: the paper's named combinations of reset source and pretraining."""
+"""Built-in methods: the paper's named combinations of reset source and pretraining, and the
+reference policies that learn nothing (``hold``, ``random``) every table is read against."""
 
 from __future__ import annotations
 
@@ -18,6 +19,12 @@ _METHODS = (
 )
 
 
+_REFERENCES = (
+    ("hold", "Reference, untrained: zero actions, the setpoints held"),
+    ("random", "Reference, untrained: actions drawn uniformly from the action space"),
+)
+
+
 @hookimpl
 def register_methods(register: Callable[[MethodSpec], None]) -> None:
     for name, reset_source, pretraining, description in _METHODS:
@@ -29,3 +36,5 @@ def register_methods(register: Callable[[MethodSpec], None]) -> None:
                 pretraining=pretraining,
             )
         )
+    for name, description in _REFERENCES:
+        register(MethodSpec(name=name, description=description, reference_policy=name))

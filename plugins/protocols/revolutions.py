@@ -4,8 +4,14 @@ The policy runs ``trials`` consecutive times (paper: ten); each trial counts the
 revolutions about +z completed before a drop (five revolutions = 1,800 degrees), and the
 protocol reports their median and the mean rotation speed over the trials (rotation before
 the drop divided by the time held). A real trial lasts until the object falls; here a trial
-ends at a drop or after ``trial_seconds``. Trials start from the first ``trials`` states of
-the evaluation set, so they differ as the real hand's placements do.
+ends at a drop or after ``trial_seconds``. Every trial starts from the start grasp, as on the
+real hand, with its own seeded placement error (up to 2 mm and 3°,
+:func:`rxr_bench.grasp.placed`): trial ``i`` is the same in ``evaluate``, in a run's own
+evaluation and on the ``sim`` target.
+
+Version 2: trials from the placed start grasp. Version 1 started them from the first ten
+evaluation-set states, half of which fell by themselves, so every table read 0 revolutions
+whatever a policy did.
 """
 
 from __future__ import annotations
@@ -19,7 +25,7 @@ from rxr_bench.task import Task
 
 class Revolutions(Protocol):
     name = "revolutions"
-    version = "1"
+    version = "2"
     metrics = ("median_revolutions", "mean_speed", "mean_rotation_z")
     leaderboard = ("median_revolutions", "mean_speed")
 
@@ -31,7 +37,7 @@ class Revolutions(Protocol):
 
     def plan(self, task: Task, control_dt: float) -> EpisodePlan:
         steps = max(1, round(self.trial_seconds / control_dt))
-        return EpisodePlan(starts=self.trials, horizon=steps)
+        return EpisodePlan(starts=self.trials, horizon=steps, from_grasp=True)
 
     def score(self, records: EpisodeRecords) -> dict[str, float]:
         seconds = np.maximum(records.held_steps, 1) * records.control_dt

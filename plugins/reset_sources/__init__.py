@@ -3,6 +3,11 @@
 Each factory is called as ``factory(sim, task, seed=..., **options)`` and returns a
 :class:`rxr_bench.resets.ResetSource`. Option defaults are the paper's scale; budgets
 override them.
+
+Version 2 of ``rxr_tree`` and ``sgs``: every state they hand out holds the object for a
+whole episode under constant setpoints (``episode_hold``, :mod:`rxr_bench.tree.holds`);
+version 1 handed out states that passed the paper's 2-s check, half of which fell within
+10 s on the U.
 """
 
 from __future__ import annotations
@@ -12,6 +17,12 @@ from collections.abc import Callable
 from rxr_bench import hookimpl
 from rxr_bench.specs import Option, ResetSourceSpec
 
+_EPISODE_HOLD = Option(
+    "episode_hold",
+    bool,
+    True,
+    "hand out only states that hold a whole episode (false: the paper's 2-s check alone)",
+)
 _TREE_OPTIONS = (
     Option("nodes", int, 100_000, "tree size (paper: 10^5)"),
     Option("reset_nodes", int, 20_000, "nodes taken from the best paths (paper: 2x10^4)"),
@@ -20,6 +31,7 @@ _TREE_OPTIONS = (
     Option("tree_seed", int, 0, "seed of the tree's growth"),
     Option("speed_limit", float, 0.0, "stricter check: object speed limit after the hold (m/s)"),
     Option("min_tips", int, 2, "fingertips touching the object at every node"),
+    _EPISODE_HOLD,
 )
 
 
@@ -31,6 +43,7 @@ def register_reset_sources(register: Callable[[ResetSourceSpec], None]) -> None:
             description="States on the best paths of a G-RRT tree (paper Alg. 1 and 2)",
             factory="rxr_bench_plugins.reset_sources.tree_source:TreeResets",
             options=_TREE_OPTIONS,
+            version="2",
         )
     )
     register(
@@ -38,7 +51,8 @@ def register_reset_sources(register: Callable[[ResetSourceSpec], None]) -> None:
             name="sgs",
             description="Stable grasp sampler: random joints and object orientations, settled",
             factory="rxr_bench_plugins.reset_sources.sgs:StableGraspSampler",
-            options=(Option("pool", int, 256, "stable grasps to collect"),),
+            options=(Option("pool", int, 256, "stable grasps to collect"), _EPISODE_HOLD),
+            version="2",
         )
     )
     register(

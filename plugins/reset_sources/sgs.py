@@ -5,9 +5,10 @@ Each candidate: a random object orientation (gait: any yaw, tilt within 0.2 rad;
 uniform over SO(3)) at the grasp position; fingers open, then closed with gravity off onto
 random fingertip targets around the object (random roll within ``ROLL_NOISE``, random depth
 within ``DEPTH_NOISE``, aimed ``SQUEEZE`` inside the surface as the documented grasp is), then
-gravity on; kept if it touches only with fingertips, with at least three of them, and passes
-the 2 s stability check. A pool of ``pool`` stable grasps is built once; resets are uniform
-over it.
+gravity on; kept if it touches only with fingertips, with at least three of them, passes
+the 2 s stability check and (``episode_hold``, the default; version 2) holds the object for a
+whole episode under constant setpoints by the task's drop rule. A pool of ``pool`` stable
+grasps is built once; resets are uniform over it.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import math
 
 import numpy as np
 
+from rxr_bench.envs import load_task
 from rxr_bench.grasp import (
     CLOSE_TIME,
     GRASP_DEPTH,
@@ -25,7 +27,7 @@ from rxr_bench.grasp import (
     ray_entries,
 )
 from rxr_bench.hand import finger_ik
-from rxr_bench.resets import ResetSource, StabilityCheck
+from rxr_bench.resets import ResetSource, StabilityCheck, episode_check
 from rxr_bench.rotations import quat_from_axis_angle, quat_multiply, uniform_quaternions
 from rxr_bench.simulator import Simulator
 from rxr_bench.task import MIN_TIPS_FOR_GRASP
@@ -42,9 +44,18 @@ class StableGraspSampler(ResetSource):
     name = "sgs"
 
     def __init__(
-        self, sim: Simulator, task: str, seed: int = 0, pool: int = 256, max_rounds: int = 64
+        self,
+        sim: Simulator,
+        task: str,
+        seed: int = 0,
+        pool: int = 256,
+        max_rounds: int = 64,
+        episode_hold: bool = True,
     ) -> None:
         super().__init__(sim, task, seed)
+        self.checks = [StabilityCheck()]
+        if episode_hold:
+            self.checks.append(episode_check(load_task(task), sim))
         rng = np.random.default_rng(seed)
         found: list[np.ndarray] = []
         self.candidates = 0
@@ -104,7 +115,8 @@ class StableGraspSampler(ResetSource):
             & (readout.non_tip_contact == 0)
             & (readout.tip_contact.sum(axis=-1) >= MIN_TIPS_FOR_GRASP)
         )
-        keep[keep] = StabilityCheck().run(sim, states[keep])
+        for check in self.checks:
+            keep[keep] = check.run(sim, states[keep])
         return states[keep]
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:

@@ -1,13 +1,19 @@
-"""``rxr_tree``: resets drawn uniformly from the best paths of a G-RRT tree (paper Alg. 2)."""
+"""``rxr_tree``: resets drawn uniformly from the best paths of a G-RRT tree (paper Alg. 2).
+
+The tree grows under the paper's 2-s check; of the nodes on the selected paths, those that do
+not hold the object for a whole episode under constant setpoints are left out
+(``episode_hold``, the default; :mod:`rxr_bench.tree.holds`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from rxr_bench.resets import ResetSource
+from rxr_bench.envs import load_task
+from rxr_bench.resets import ResetSource, episode_check
 from rxr_bench.simulator import Simulator
 from rxr_bench.tree.cache import TreeResult, grow_or_load
 from rxr_bench.tree.grrt import TreeParams
+from rxr_bench.tree.holds import node_holds
 from rxr_bench.tree.paths import PathSet, extract
 from rxr_bench.tree.space import space_for_task
 
@@ -27,6 +33,7 @@ class TreeResets(ResetSource):
         tree_seed: int = 0,
         speed_limit: float = 0.0,
         min_tips: int = 2,
+        episode_hold: bool = True,
         progress: bool = False,
     ) -> None:
         super().__init__(sim, task, seed)
@@ -39,8 +46,22 @@ class TreeResets(ResetSource):
             min_tips=min_tips,
         )
         self.result: TreeResult = grow_or_load(sim, self.params, nodes, progress=progress)
-        self.paths: PathSet = extract(self.result.tree, task, reset_nodes, seed=tree_seed)
-        self.reset_states = self.result.tree.states[self.paths.nodes]
+        tree = self.result.tree
+        self.paths: PathSet = extract(tree, task, reset_nodes, seed=tree_seed)
+        self.nodes = self.paths.nodes
+        """The tree nodes the resets are drawn from."""
+        if episode_hold:
+            check = episode_check(load_task(task), sim)
+            holds = node_holds(sim, tree, self.result.key, self.nodes, check, progress=progress)
+            if not holds.any():
+                raise RuntimeError(
+                    f"no state on the selected paths of the {sim.geometry.name} tree holds "
+                    f"the object for {check.seconds:g} s"
+                )
+            self.nodes = self.nodes[holds]
+        self.path_nodes = len(self.paths.nodes)
+        """Distinct nodes on the selected paths, before the episode check."""
+        self.reset_states = tree.states[self.nodes]
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return self.reset_states[rng.integers(0, len(self.reset_states), size=n)]

@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from rxr_bench.progress import Progress
 from rxr_bench.resets import StabilityCheck
 from rxr_bench.simulator import Simulator
 from rxr_bench.tree.grrt import Grower, GrowthStats, Tree, TreeParams
@@ -90,14 +91,7 @@ def _grow_or_load(
 
     def on_progress(tree: Tree, stats: GrowthStats) -> None:
         latest["tree"], latest["stats"] = tree, stats
-        if bar is not None:
-            bar.n = stats.nodes
-            bar.set_postfix(
-                attempts=stats.attempts,
-                max_rot=f"{stats.max_rotation_z:.2f}",
-                refresh=False,
-            )
-            bar.refresh()
+        bar.update_to(stats.nodes, attempts=stats.attempts, max_rot=f"{stats.max_rotation_z:.2f}")
         if time.monotonic() - last_save[0] > CHECKPOINT_SECONDS:
             store.save(key, identity, tree.truncated(len(tree)), grower_rng[0])
             last_save[0] = time.monotonic()
@@ -110,18 +104,13 @@ def _grow_or_load(
             store.save(key, identity, latest["tree"].truncated(len(latest["tree"])), grower_rng[0])
         raise
     finally:
-        if bar is not None:
-            bar.close()
+        bar.close()
     path = store.save(key, identity, tree, rng)
     return TreeResult(tree, key, path, loaded, len(tree) >= nodes, statistics(tree))
 
 
-def _progress_bar(total: int, initial: int, enabled: bool):  # tqdm, or None when disabled
-    if not enabled:
-        return None
-    from tqdm import tqdm
-
-    return tqdm(total=total, initial=initial, desc="G-RRT nodes", unit="node", leave=False)
+def _progress_bar(total: int, initial: int, enabled: bool) -> Progress:
+    return Progress(total, "G-RRT", "node", initial=initial, enabled=enabled)
 
 
 def hold_shares(
