@@ -16,6 +16,7 @@ from typing import NoReturn
 import numpy as np
 
 from rxr_bench import SUITE_VERSION, __version__
+from rxr_bench.budgets import BUDGETS, DEFAULT_BUDGET
 from rxr_bench.errors import RxrBenchError, UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.registry import Registry, kind_label
@@ -99,7 +100,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise UsageError("--resume takes the run's own configuration; give nothing else")
         run = Run(
             Path(args.resume),
-            progress=not args.no_progress and sys.stderr.isatty(),
+            progress=not args.no_progress,
             log=not args.no_progress,
             threads=args.threads,
         )
@@ -144,7 +145,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from rxr_bench.runner import Run, default_run_dir  # torch: after the checks
 
         directory = Path(args.out) if args.out else default_run_dir(request, budget)
-        progress = not args.no_progress and sys.stderr.isatty()
+        progress = not args.no_progress
         if args.record and not args.record.endswith(".mcap"):
             raise UsageError(f"--record needs a .mcap file name, got {args.record}")
         run = Run.create(resolved, budget, directory, progress=progress, log=not args.no_progress)
@@ -238,8 +239,10 @@ def cmd_tree(args: argparse.Namespace) -> int:
 
     registry = get_registry()
     registry.get("task", args.task)
-    if args.nodes < 1 or args.kmax < 1 or args.alpha <= 0:
-        raise UsageError("--nodes and --kmax must be at least 1 and --alpha positive")
+    if args.nodes < 1 or args.kmax < 1 or args.alpha <= 0 or args.reset_nodes < 1:
+        raise UsageError(
+            "--nodes, --reset-nodes and --kmax must be at least 1 and --alpha positive"
+        )
     if args.record and not args.record.endswith(".mcap"):
         raise UsageError(f"--record needs a .mcap file name, got {args.record}")
     sim = build_simulator(registry, args.simulator, args.object)
@@ -253,7 +256,7 @@ def cmd_tree(args: argparse.Namespace) -> int:
     )
     store = TreeStore(Path(args.cache)) if args.cache else TreeStore()
     try:
-        progress = not args.no_progress and sys.stderr.isatty()
+        progress = not args.no_progress
         result = grow_or_load(sim, params, args.nodes, store, progress=progress)
         summary = {
             "object": args.object,
@@ -284,6 +287,9 @@ def cmd_tree(args: argparse.Namespace) -> int:
             # The same plain drop test for every tree, so a stricter growth check's effect
             # on how long states really hold shows.
             summary["hold_shares"] = hold_shares(sim, result.tree, sample=args.hold_sample)
+            summary["reset_states"] = reset_state_report(
+                sim, result, args.task, args.reset_nodes, args.hold_sample, progress, args.seed
+            )
     finally:
         sim.close()
     if args.json:
@@ -298,34 +304,83 @@ def cmd_tree(args: argparse.Namespace) -> int:
         print(f"  max z rotation   {summary['max_rotation_z']:.3f} rad")
         if "hold_shares" in summary:
             print(f"  still held after {summary['hold_shares']}")
+            resets = summary["reset_states"]
+            print(
+                f"  reset states     {resets['reset_states']} of {resets['path_nodes']} path "
+                f"nodes hold {resets['episode_seconds']:g} s; a fresh check of "
+                f"{resets['sampled']}: {resets['holds_episode']:.2f} hold"
+            )
     return 0 if result.complete else 1
 
 
+def reset_state_report(sim, result, task_name: str, reset_nodes: int, sample: int,
+                       progress: bool, seed: int) -> dict[str, object]:  # fmt: skip
+    """What the ``rxr_tree`` source hands out from this tree: the task's path nodes, those
+    that hold a whole episode (the cached check), and the share of a sample of them that
+    hold when simulated afresh."""
+    from rxr_bench.envs import load_task
+    from rxr_bench.reset_stats import distinct
+    from rxr_bench.resets import episode_check
+    from rxr_bench.tree.holds import node_holds
+    from rxr_bench.tree.paths import extract
+
+    task = load_task(task_name)
+    check = episode_check(task, sim)
+    nodes = extract(result.tree, task_name, reset_nodes, seed=seed).nodes
+    kept = nodes[node_holds(sim, result.tree, result.key, nodes, check, progress=progress)]
+    rng = np.random.default_rng(0)
+    sampled = kept if len(kept) <= sample else rng.choice(kept, size=sample, replace=False)
+    fresh = check.run(sim, result.tree.states[sampled]) if len(sampled) else np.zeros(0)
+    return {
+        "path_nodes": len(nodes),
+        "reset_states": len(kept),
+        "distinct_states": distinct(result.tree.states[kept]),
+        "path_nodes_holding": len(kept) / max(len(nodes), 1),
+        "episode_seconds": check.seconds,
+        "sampled": len(sampled),
+        "holds_episode": float(fresh.mean()) if len(fresh) else 0.0,
+    }
+
+
 def cmd_resets(args: argparse.Namespace) -> int:
+    from rxr_bench.budgets import get_budget
     from rxr_bench.build import build_simulator
+    from rxr_bench.envs import load_task
     from rxr_bench.reset_stats import source_statistics
 
     registry = get_registry()
     names = args.sources.split(",") if args.sources else registry.names("reset_source")
     specs = [registry.get("reset_source", name) for name in names]
-    registry.get("task", args.task)
-    sim = build_simulator(registry, args.simulator, args.object)
-    small = {"rxr_tree": {"nodes": args.nodes, "reset_nodes": max(1, args.nodes // 5)}}
+    task = load_task(args.task)
+    budget = get_budget(args.budget)
+    if args.sample < 1:
+        raise UsageError(f"--sample must be at least 1, got {args.sample}")
+    sim = build_simulator(registry, args.simulator, args.object, options={"nthread": 2})
+    sized = {
+        "nodes": budget.tree_nodes,
+        "reset_nodes": budget.reset_nodes,
+        "kmax": budget.kmax,
+        "pool": budget.sgs_pool,
+        "anneal_steps": budget.gc_anneal_steps,
+    }
     report = {}
     try:
         for spec in specs:
-            options = {**small.get(spec.name, {})}
-            options = {k: v for k, v in options.items() if k in spec.defaults()}
-            source = spec.load_factory()(sim, args.task, seed=args.seed, **options)
-            report[spec.name] = source_statistics(sim, source, sample=args.sample)
+            options = {k: v for k, v in sized.items() if k in spec.defaults()}
+            factory = spec.load_factory()
+            progress = {"progress": True} if spec.name == "rxr_tree" else {}
+            source = factory(sim, args.task, seed=args.seed, **options, **progress)
+            report[spec.name] = source_statistics(sim, source, task, sample=args.sample)
     finally:
         sim.close()
     if args.json:
-        print(json.dumps({"object": args.object, "task": args.task, "sources": report}, indent=2))
+        header = {"object": args.object, "task": args.task, "budget": budget.name}
+        print(json.dumps({**header, "sources": report}, indent=2))
     else:
         for name, row in report.items():
             print(
                 f"{name:<9} states {row['reset_states']:>6}  stable {row['stable']:.2f}  "
+                f"holds {row['episode_seconds']:g} s {row['holds_episode']:.2f}  "
                 f"yaw coverage {row['yaw_coverage']:.2f}  orientation coverage "
                 f"{row['orientation_coverage']:.2f}"
             )
@@ -424,12 +479,28 @@ def build_parser() -> argparse.ArgumentParser:
         help="grow (or load from the cache) a G-RRT tree and print its statistics",
         description="Grow a G-RRT tree for an object and task (or load it from the "
         "content-addressed cache, resuming growth if more nodes are asked for), then print "
-        "its growth statistics, its cache path and the share of its states that still hold "
-        "the object after 2, 4 and 6 s. Exits 1 if growth hit its attempt limit.",
+        "its growth statistics, its cache path, the share of its states that still hold "
+        "the object after 2, 4 and 6 s, and the reset states the rxr_tree source hands out "
+        "from it: path nodes that hold a whole episode, with the share of a sample that "
+        "hold when simulated afresh. Sizes default to the default budget's. Exits 1 if "
+        "growth hit its attempt limit.",
     )
     tree.add_argument("--object", required=True, help="object name: sphere, cube, ..., U")
     tree.add_argument("--task", default="gait", help="task the tree serves (default: gait)")
-    tree.add_argument("--nodes", type=int, default=1000, help="tree size (default: 1000)")
+    tree.add_argument(
+        "--nodes",
+        type=int,
+        default=BUDGETS[DEFAULT_BUDGET].tree_nodes,
+        help=f"tree size (default: {BUDGETS[DEFAULT_BUDGET].tree_nodes:,}, the "
+        f"{DEFAULT_BUDGET} budget's)",
+    )
+    tree.add_argument(
+        "--reset-nodes",
+        type=int,
+        default=BUDGETS[DEFAULT_BUDGET].reset_nodes,
+        help=f"path nodes the resets are selected from (default: "
+        f"{BUDGETS[DEFAULT_BUDGET].reset_nodes:,})",
+    )
     tree.add_argument("--kmax", type=int, default=16, help="actions per expansion (default: 16)")
     tree.add_argument(
         "--alpha", type=float, default=0.15, help="action noise std, rad (default: 0.15)"
@@ -452,7 +523,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--hold-sample",
         type=int,
         default=200,
-        help="tree states sampled for the 2/4/6 s hold shares (0 = skip; default: 200)",
+        help="states sampled for the 2/4/6 s hold shares and the fresh episode check "
+        "(0 = skip both; default: 200)",
     )
     tree.add_argument(
         "--cache", help="cache folder (default: $RXR_BENCH_CACHE or ~/.cache/rxr-bench)"
@@ -465,16 +537,23 @@ def build_parser() -> argparse.ArgumentParser:
     resets = sub.add_parser(
         "resets",
         help="reset-source statistics without training: stability and coverage",
-        description="For each reset source, build it for an object and task and report the "
-        "share of its reset states that are stable (fingertip-only contact with at least "
-        "three fingertips, holding 2 s) and how much of the orientation space they cover.",
+        description="For each reset source, build it for an object and task at a budget's "
+        "sizes and report the share of (a sample of) its reset states that are stable "
+        "(fingertip-only contact with at least three fingertips, holding 2 s), the share "
+        "that hold the object for a whole episode under constant setpoints (simulated "
+        "afresh), how many distinct states it has, and how much of the orientation space "
+        "they cover.",
     )
     resets.add_argument("--object", required=True, help="object name: sphere, cube, ..., U")
     resets.add_argument("--task", default="gait", help="task (default: gait)")
     resets.add_argument("--sources", help="comma-separated reset sources (default: all)")
     resets.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
-    resets.add_argument("--nodes", type=int, default=1000, help="rxr_tree size (default: 1000)")
-    resets.add_argument("--sample", type=int, default=100, help="states checked per source")
+    resets.add_argument(
+        "--budget", default=DEFAULT_BUDGET, help=f"sizes (default: {DEFAULT_BUDGET})"
+    )
+    resets.add_argument(
+        "--sample", type=int, default=200, help="states checked per source (default: 200)"
+    )
     resets.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
     resets.add_argument("--json", action="store_true", help="print the statistics as JSON")
     resets.set_defaults(handler=cmd_resets)

@@ -27,9 +27,16 @@ import pandas as pd
 
 from rxr_bench.errors import UsageError
 from rxr_bench.hardware import load_target_results
-from rxr_bench.stats import CONFIDENCE, RESAMPLES, bootstrap_ci, iqm
+from rxr_bench.stats import CONFIDENCE, RESAMPLES, bootstrap_ci, difference_ci, iqm
 
-LEADERBOARD_VERSION = "1"
+LEADERBOARD_VERSION = "2"
+REFERENCE = "hold"
+"""The reference every method cell is read against: its difference from this method's cell
+in the same row (IQM difference, stratified bootstrap interval)."""
+VERSUS_NOTE = (
+    f"'vs {REFERENCE}': the cell minus the {REFERENCE} reference's in the same row, with the "
+    "95 % interval of that difference (an interval above 0: better than holding still)."
+)
 CATEGORY_ORDER = ("easy", "medium", "hard")
 FORMATS = ("markdown", "csv", "html", "json")
 
@@ -243,6 +250,18 @@ def _refuse_mixed(group: pd.DataFrame, columns: tuple[str, ...], where: str) -> 
             )
 
 
+def reference_column(column: str) -> str:
+    """The ``hold`` column a column is read against: ``hold`` for a method, ``hold · T`` for
+    a method's column on hardware target T (gap columns are read against ``hold``'s gap)."""
+    _, sep, rest = column.partition(" · ")
+    return f"{REFERENCE}{sep}{rest}"
+
+
+def _versus(strata: list[list[float]], reference: list[list[float]]) -> dict[str, float]:
+    difference, low, high = difference_ci(strata, reference)
+    return {"difference": difference, "ci_low": low, "ci_high": high}
+
+
 def _cell(values: list[float], seeds: list[int]) -> dict[str, Any]:
     low, high = bootstrap_ci([values])
     return {"iqm": iqm(values), "ci_low": low, "ci_high": high, "n": len(values),
@@ -331,6 +350,10 @@ def _table(task: str, protocol: str, metric: str, group: pd.DataFrame,
                     f"{runs}; keep one run per seed"
                 )
             cells[method] = _cell(cell_runs["value"].tolist(), seeds)
+        for method, cell in cells.items():
+            reference = cells.get(reference_column(method))
+            if reference is not None and cell is not reference:
+                cell["vs_hold"] = _versus([cell["values"]], [reference["values"]])
         rows.append({"category": category, "object": obj, "simulator": simulator,
                      "commits": sorted(row_runs["commit"].unique()), "cells": cells})  # fmt: skip
     rows.extend(_category_rows(group, rows, methods))
@@ -371,6 +394,10 @@ def _category_rows(group: pd.DataFrame, rows: list[dict[str, Any]],
             low, high = bootstrap_ci(strata)
             cells[method] = {"iqm": iqm(pooled), "ci_low": low, "ci_high": high,
                              "n": len(pooled), "objects": len(strata)}  # fmt: skip
+            reference = reference_column(method)
+            held = [r["cells"][reference]["values"] for r in members if reference in r["cells"]]
+            if method != reference and len(held) == len(members):
+                cells[method]["vs_hold"] = _versus(strata, held)
         commits = sorted({c for r in members for c in r["commits"]})
         extra.append({"category": category, "object": "all", "simulator": simulator,
                       "commits": commits, "cells": cells})  # fmt: skip
@@ -390,7 +417,16 @@ def cell_text(cell: dict[str, Any] | None) -> str:
         if math.isnan(cell["ci_low"])
         else f" [{_number(cell['ci_low'])}, {_number(cell['ci_high'])}]"
     )
-    return f"{_number(cell['iqm'])}{interval} (n={cell['n']})"
+    text = f"{_number(cell['iqm'])}{interval} (n={cell['n']})"
+    versus = cell.get("vs_hold")
+    if versus is not None:
+        span = (
+            ""
+            if math.isnan(versus["ci_low"])
+            else f" [{versus['ci_low']:+.2f}, {versus['ci_high']:+.2f}]"
+        )
+        text += f"; vs {REFERENCE} {versus['difference']:+.2f}{span}"
+    return text
 
 
 def _rows_as_text(table: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
@@ -432,7 +468,7 @@ def to_markdown(data: dict[str, Any]) -> str:
         out.append("")
     if not data["tables"]:
         out.append("No complete runs with an evaluation.\n")
-    out.append(f"Cells: {data['statistic']}, [{data['interval']}] (n = seeds).\n")
+    out.append(f"Cells: {data['statistic']}, [{data['interval']}] (n = seeds); {VERSUS_NOTE}\n")
     made = data["provenance"]
     if made["runs"]:
         out.append(
@@ -452,7 +488,7 @@ def to_csv(data: dict[str, Any]) -> str:
     buffer = io.StringIO()
     columns = ["task", "protocol", "metric", "budget", "budget_version", "suite_version",
                "category", "object", "simulator", "method", "iqm", "ci_low", "ci_high", "n",
-               "commits"]  # fmt: skip
+               "vs_hold", "vs_hold_low", "vs_hold_high", "commits"]  # fmt: skip
     writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
     for table in data["tables"]:
@@ -463,8 +499,17 @@ def to_csv(data: dict[str, Any]) -> str:
                                  "simulator": row["simulator"], "method": method,
                                  "iqm": repr(cell["iqm"]), "ci_low": repr(cell["ci_low"]),
                                  "ci_high": repr(cell["ci_high"]), "n": cell["n"],
+                                 **_versus_fields(cell),
                                  "commits": " ".join(row["commits"])})  # fmt: skip
     return buffer.getvalue()
+
+
+def _versus_fields(cell: dict[str, Any]) -> dict[str, str]:
+    versus = cell.get("vs_hold")
+    if versus is None:
+        return {"vs_hold": "", "vs_hold_low": "", "vs_hold_high": ""}
+    return {"vs_hold": repr(versus["difference"]), "vs_hold_low": repr(versus["ci_low"]),
+            "vs_hold_high": repr(versus["ci_high"])}  # fmt: skip
 
 
 def to_html(data: dict[str, Any]) -> str:
@@ -474,7 +519,9 @@ def to_html(data: dict[str, Any]) -> str:
         frame = pd.DataFrame(body, columns=header)
         parts.append(f"<h3>{_title(table)}</h3>\n<p>{_subtitle(table)}</p>")
         parts.append(frame.to_html(index=False, escape=True))
-    parts.append(f"<p>Cells: {data['statistic']}, [{data['interval']}] (n = seeds).</p>")
+    parts.append(
+        f"<p>Cells: {data['statistic']}, [{data['interval']}] (n = seeds); {VERSUS_NOTE}</p>"
+    )
     if data["excluded"]:
         items = "".join(
             f"<li><code>{e['directory']}</code>: {e['status']} ({e['reason']})</li>"

@@ -6,9 +6,9 @@ from typing import Any
 
 import numpy as np
 
-from rxr_bench.resets import ResetSource, StabilityCheck
+from rxr_bench.resets import ResetSource, StabilityCheck, episode_check
 from rxr_bench.simulator import Simulator
-from rxr_bench.task import MIN_TIPS_FOR_GRASP
+from rxr_bench.task import MIN_TIPS_FOR_GRASP, Task
 from rxr_bench.tree.space import swing_twist_z
 
 YAW_BINS = 36
@@ -38,30 +38,45 @@ def coverage(sim: Simulator, states: np.ndarray) -> dict[str, float]:
     }
 
 
-def stability(sim: Simulator, states: np.ndarray) -> dict[str, float]:
-    """Share of states that touch only with fingertips (at least three) and hold for 2 s."""
+def stability(sim: Simulator, states: np.ndarray, task: Task) -> dict[str, float]:
+    """Shares of states that touch only with fingertips (at least three), that hold for 2 s
+    (the paper's check), and that hold a whole episode of ``task`` under constant setpoints
+    by its drop rule (what every handed-out start state must do), simulated afresh here."""
     readout = sim.readout(states)
     grasped = (readout.non_tip_contact == 0) & (
         readout.tip_contact.sum(axis=-1) >= MIN_TIPS_FOR_GRASP
     )
     held = StabilityCheck().run(sim, states)
+    episode = episode_check(task, sim)
     return {
         "fingertip_only": float(grasped.mean()),
         "holds_2s": float(held.mean()),
         "stable": float((grasped & held).mean()),
+        "holds_episode": float(episode.run(sim, states).mean()),
+        "episode_seconds": episode.seconds,
     }
 
 
+def distinct(states: np.ndarray) -> int:
+    """Distinct state vectors (bit for bit)."""
+    return len({row.tobytes() for row in np.ascontiguousarray(states)})
+
+
 def source_statistics(
-    sim: Simulator, source: ResetSource, sample: int = 100, seed: int = 0
+    sim: Simulator, source: ResetSource, task: Task, sample: int = 100, seed: int = 0
 ) -> dict[str, Any]:
     states = source.states()
     rng = np.random.default_rng(seed)
     if len(states) > sample:
         states = states[rng.choice(len(states), size=sample, replace=False)]
+    extra = {}
+    if hasattr(source, "path_nodes"):
+        extra["path_nodes"] = source.path_nodes
     return {
         "reset_states": len(source.states()),
+        "distinct_states": distinct(source.states()),
+        **extra,
         "sampled": len(states),
-        **stability(sim, states),
+        **stability(sim, states, task),
         **coverage(sim, source.states()),
     }

@@ -56,3 +56,42 @@ def bootstrap_ci(
     )
     interval = result.confidence_interval
     return (float(interval.low), float(interval.high))
+
+
+def difference_ci(
+    strata: Sequence[Sequence[float] | np.ndarray],
+    reference: Sequence[Sequence[float] | np.ndarray],
+    confidence: float = CONFIDENCE,
+    resamples: int = RESAMPLES,
+    seed: int = BOOTSTRAP_SEED,
+) -> tuple[float, float, float]:
+    """(difference, low, high): the pooled IQM of ``strata`` minus that of ``reference`` (one
+    array of seed scores per object in each, the objects in the same order), with its
+    stratified percentile-bootstrap interval: every object's seeds of both are resampled
+    independently. The interval is NaN when a stratum has fewer than two scores."""
+    ours = tuple(np.asarray(s, dtype=float) for s in strata)
+    theirs = tuple(np.asarray(s, dtype=float) for s in reference)
+    if len(ours) != len(theirs) or not ours:
+        raise ValueError("difference_ci needs the same objects on both sides")
+    difference = iqm(np.concatenate(ours)) - iqm(np.concatenate(theirs))
+    samples = ours + theirs
+    if any(len(s) < 2 for s in samples):
+        return (difference, float("nan"), float("nan"))
+    if all(np.all(s == s[0]) for s in samples):
+        return (difference, difference, difference)
+    k = len(ours)
+
+    def statistic(*resampled: np.ndarray, axis: int = -1) -> np.ndarray:
+        return _pooled_iqm(*resampled[:k], axis=axis) - _pooled_iqm(*resampled[k:], axis=axis)
+
+    result = stats.bootstrap(
+        samples,
+        statistic,
+        n_resamples=resamples,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=True,
+        rng=np.random.default_rng(seed),
+    )
+    interval = result.confidence_interval
+    return (difference, float(interval.low), float(interval.high))

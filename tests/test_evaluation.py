@@ -12,12 +12,16 @@ import pytest
 import torch
 
 from rxr_bench.budgets import get_budget
+from rxr_bench.build import build_simulator
 from rxr_bench.cli import main
-from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.envs import EpisodeBatch, build_parts, load_task
 from rxr_bench.evalset import EVAL_SET_VERSION, build_eval_set
+from rxr_bench.grasp import PLACEMENT_SHIFT
 from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import ActorCritic, PPOConfig
-from rxr_bench.protocols import EpisodePlan, EpisodeRecords, run_episodes
+from rxr_bench.protocols import EpisodePlan, EpisodeRecords, plan_starts, run_episodes
+from rxr_bench.reference import reference_policy
+from rxr_bench.resets import episode_check
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.runner import Run, evaluate_run, load_protocols
 from rxr_bench.tree.store import TreeStore
@@ -53,7 +57,7 @@ def test_revolutions_counts_whole_turns_before_the_drop() -> None:
                        5 * two_pi / 60, -3.0 / 3.0])  # fmt: skip
     assert scores["mean_speed"] == pytest.approx(speeds.mean())
     plan = Revolutions(trials=10, trial_seconds=60.0).plan(None, 0.1)  # type: ignore[arg-type]
-    assert plan == EpisodePlan(starts=10, horizon=600)
+    assert plan == EpisodePlan(starts=10, horizon=600, from_grasp=True)
     with pytest.raises(ValueError, match="trials"):
         Revolutions(trials=0)
 
@@ -149,3 +153,67 @@ def test_evaluate_command_reproduces_the_run(
     assert json.loads(capsys.readouterr().out) == stored
     assert main(["evaluate", str(tmp_path / "nothing")]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+def test_eval_set_states_hold_a_whole_episode_with_the_setpoints_held(parts, monkeypatch):
+    """Evaluation set v2: every state keeps the object for the task's whole episode under
+    constant setpoints (simulated afresh here), so a table measures policies, not falls."""
+    task, sim, cache = parts
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
+    eval_set = build_eval_set(sim, task, "cube", get_budget("smoke"), TreeStore(cache))
+    described = eval_set.describe()
+    assert described["version"] == "2" and described["hold_check"] == "episode-20s-c1"
+    assert 0 < described["candidates"] <= described["path_nodes"]
+    assert episode_check(task, sim).run(sim, eval_set.states).all()
+
+
+def test_revolutions_trials_start_from_the_placed_grasp(parts, monkeypatch) -> None:
+    """Trial i starts from the start grasp placed with its own seeded error: ten different
+    grasps, the same on every call, each within the documented error of the grasp, and all
+    of them hold for a 60-s trial when nothing moves."""
+    task, sim, cache = parts
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
+    eval_set = build_eval_set(sim, task, "cube", get_budget("smoke"), TreeStore(cache))
+    plan = Revolutions().plan(task, sim.hand.control_dt)
+    assert plan.from_grasp and plan.starts == 10 and plan.horizon == 600
+    states, _ = plan_starts(plan, task, sim, eval_set)
+    assert np.array_equal(states[3], sim.placed_grasp(3))
+    assert len({s.tobytes() for s in states}) == 10
+    position = sim.object_pose(states)[0]
+    shift = np.linalg.norm(position[:, :2] - sim.object_pose(sim.initial_state())[0][:2], axis=1)
+    assert np.all(shift < 2 * np.sqrt(2) * PLACEMENT_SHIFT) and np.all(shift > 0)
+    hold = reference_policy("hold", sim.hand.n_joints)
+    held = run_episodes(hold, task, sim, eval_set, plan)
+    assert not held.dropped.any() and np.all(held.length == 600)
+
+
+def test_reference_methods_train_nothing_and_are_evaluated_like_any_method(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``hold`` and ``random`` runs complete with an evaluation.json on the same evaluation
+    set as the methods; ``evaluate`` reproduces them; hold's returns are zero actions'."""
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path / "cache"))
+    budget = get_budget("smoke")
+    evaluations = {}
+    for method in ("hold", "random"):
+        request = RunRequest(method=method, task="gait", object="cube", seed=1)
+        resolved = resolve_run(get_registry(), request)
+        assert resolved.reset_source is None and resolved.pretraining is None
+        run = Run.create(resolved, budget, tmp_path / method, progress=False, log=False)
+        summary = run.execute()
+        assert summary["train_steps_done"] == 0 and not run.checkpoint.exists()
+        evaluations[method] = json.loads((tmp_path / method / "evaluation.json").read_text())
+        capsys.readouterr()
+        assert main(["evaluate", str(tmp_path / method), "--json"]) == 0
+        assert json.loads(capsys.readouterr().out) == evaluations[method]
+    hold, random = evaluations["hold"], evaluations["random"]
+    assert hold["eval_set"] == random["eval_set"]
+    sim = build_simulator(get_registry(), "mujoco", "cube")
+    try:
+        task = load_task("gait")
+        eval_set = build_eval_set(sim, task, "cube", budget)
+        zeros = run_episodes(lambda o: np.zeros((len(o), 15)), task, sim, eval_set, EpisodePlan())
+    finally:
+        sim.close()
+    assert hold["protocols"]["returns"]["per_episode"]["returns"] == zeros.returns.tolist()
+    assert random["protocols"]["returns"]["metrics"] != hold["protocols"]["returns"]["metrics"]

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 from rxr_bench.build import build_simulator
+from rxr_bench.envs import load_task
 from rxr_bench.plugins import get_registry
-from rxr_bench.resets import StabilityCheck
+from rxr_bench.resets import StabilityCheck, episode_check
 from rxr_bench.task import twist_about_z
 from rxr_bench.tree.cache import grow_or_load
 from rxr_bench.tree.grrt import Grower, TreeParams
+from rxr_bench.tree.holds import holds_path, node_holds
 from rxr_bench.tree.paths import extract
 from rxr_bench.tree.space import MAX_TILT
 from rxr_bench.tree.store import TreeStore
@@ -152,19 +154,26 @@ def test_tree_command_prints_statistics_and_cache_path(cli: CliRunner, tmp_path)
     assert summary["nodes"] == 6 and summary["complete"]
     assert summary["cache_path"].startswith(str(tmp_path))
     assert set(summary["hold_shares"]) == {"2s", "4s", "6s"}
+    resets = summary["reset_states"]
+    assert resets["path_nodes"] == 6 and resets["episode_seconds"] == 20
+    assert resets["sampled"] == min(5, resets["reset_states"]) and resets["holds_episode"] == 1
     assert summary["expansions_attempted"] >= 5
     assert len(summary["history"]["max_rotation_z"]) == 6
 
 
 def test_resets_command_reports_stability_and_coverage(cli: CliRunner, tmp_path) -> None:
     result = cli(
-        "resets", "--object", "cube", "--sources", "fi,rxr_tree", "--nodes", "6",
+        "resets", "--object", "cube", "--sources", "fi,rxr_tree", "--budget", "smoke",
         "--sample", "4", "--json", env={"RXR_BENCH_CACHE": str(tmp_path)},
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     sources = json.loads(result.stdout)["sources"]
     assert sources["fi"]["reset_states"] == 1 and sources["fi"]["stable"] == 1.0
-    assert sources["rxr_tree"]["yaw_coverage"] >= sources["fi"]["yaw_coverage"]
+    assert sources["fi"]["holds_episode"] == 1.0 and sources["fi"]["episode_seconds"] == 20
+    tree = sources["rxr_tree"]
+    assert tree["holds_episode"] == 1.0 and tree["sampled"] == 4
+    assert tree["distinct_states"] == tree["reset_states"] <= tree["path_nodes"]
+    assert tree["yaw_coverage"] >= sources["fi"]["yaw_coverage"]
 
 
 def test_unknown_reset_source_exits_2_with_did_you_mean(cli: CliRunner) -> None:
@@ -188,4 +197,72 @@ def test_progress_bar_goes_to_stderr(tmp_path) -> None:
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
-    assert "G-RRT nodes" in result.stderr and result.stdout == ""
+    # Not a terminal: plain lines (no carriage-return bar), the last one when growth ends.
+    assert "rxr-bench: G-RRT 4/4 nodes (100%)" in result.stderr and "done in" in result.stderr
+    assert "\r" not in result.stderr and result.stdout == ""
+
+
+# -- start states that hold a whole episode ----------------------------------------------
+@pytest.fixture(scope="module")
+def u_sim():
+    simulator = build_simulator(get_registry(), "mujoco", "U", options={"nthread": 2})
+    yield simulator
+    simulator.close()
+
+
+def test_episode_check_holds_for_the_tasks_episode_by_its_drop_rule(sim) -> None:
+    """The episode check lasts the task's whole episode and judges a drop from where each
+    state started; open fingers drop the object, the grasp keeps it."""
+    task = load_task("gait")
+    check = episode_check(task, sim)
+    assert check.seconds == task.episode_steps * sim.hand.control_dt == 20.0
+    assert check.episode_rule and check.tag == "episode-20s-c1"
+    grasp = sim.initial_state()
+    open_hand = sim.make_state(
+        sim.grasp.q_open, *sim.object_pose(grasp), setpoint=sim.grasp.q_open,
+        target=sim.grasp.q_open,
+    )  # fmt: skip
+    assert check.run(sim, np.stack([grasp, open_hand])).tolist() == [True, False]
+
+
+def test_rxr_tree_hands_out_only_states_that_hold_a_whole_episode(u_sim, tmp_path, monkeypatch):
+    """On the U, a tree grown under the paper's 2-s check has path nodes that fall within an
+    episode; the source leaves them out (every state it hands out holds when simulated
+    afresh), and with ``episode_hold`` off it hands them out."""
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path))
+    options = {"nodes": 80, "reset_nodes": 60, "kmax": 8}
+    checked = _source(u_sim, "rxr_tree", **options)
+    paper = _source(u_sim, "rxr_tree", episode_hold=False, **options)
+    check = episode_check(load_task("gait"), u_sim)
+    fresh = check.run(u_sim, checked.states())
+    assert fresh.all() and len(checked.states()) >= 10
+    assert paper.path_nodes == checked.path_nodes == len(paper.states())
+    assert not check.run(u_sim, paper.states()).all()  # some 2-s states fall
+    assert len(checked.states()) < len(paper.states())
+
+
+def test_hold_results_are_cached_and_a_broken_cache_is_rechecked(sim, tmp_path, capsys) -> None:
+    store = TreeStore(tmp_path)
+    result = grow_or_load(sim, PARAMS, 12, store)
+    calls = []
+
+    class Counting(StabilityCheck):
+        def run(self, sim, states, early_exit=True):
+            calls.append(len(states))
+            return super().run(sim, states, early_exit)
+
+    check = Counting(4.0, episode_rule=True)
+    nodes = np.arange(len(result.tree))
+    first = node_holds(sim, result.tree, result.key, nodes, check, store)
+    assert calls == [12]
+    again = node_holds(sim, result.tree, result.key, nodes[::2], check, store)
+    assert calls == [12] and np.array_equal(again, first[::2])
+    holds_path(store, result.key, check).write_bytes(b"not a zip")
+    rechecked = node_holds(sim, result.tree, result.key, nodes, check, store)
+    assert calls == [12, 12] and np.array_equal(rechecked, first)
+    assert "hold cache" in capsys.readouterr().err
+
+
+def test_sgs_grasps_hold_a_whole_episode(sim) -> None:
+    source = _source(sim, "sgs", pool=4)
+    assert episode_check(load_task("gait"), sim).run(sim, source.pool).all()
