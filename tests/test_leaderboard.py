@@ -110,7 +110,7 @@ def test_csv_html_and_json_formats(tmp_path: Path, capsys: pytest.CaptureFixture
     out_file = tmp_path / "board.json"
     code, _, err = board(capsys, str(tmp_path), "--format", "json", "--out", str(out_file))
     assert code == 0 and "wrote" in err
-    assert json.loads(out_file.read_text())["leaderboard_version"] == "1"
+    assert json.loads(out_file.read_text())["leaderboard_version"] == "2"
 
 
 @pytest.mark.parametrize(
@@ -186,3 +186,43 @@ def test_the_command_line_offers_every_leaderboard_format() -> None:
     from rxr_bench.leaderboard import FORMATS
 
     assert LEADERBOARD_FORMATS == FORMATS
+
+
+def test_each_cell_is_read_against_hold_with_the_interval_of_the_difference(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """With hold runs beside the methods, every other cell carries its IQM difference from
+    hold's cell in the same row and that difference's 95 % interval, which agrees with an
+    independent two-sample bootstrap; a method planted above hold has an interval above 0,
+    one planted level with it an interval across 0."""
+    rng = np.random.default_rng(11)
+    planted_values = {
+        "hold": [2.0, 2.0, 2.0],
+        "better": (6.0 + rng.normal(0, 0.5, 3)).round(3).tolist(),
+        "same": [1.0, 2.4, 3.1],
+    }
+    for method, scores in planted_values.items():
+        for seed, score in enumerate(scores):
+            plant_run(tmp_path, method, "cube", seed, score)
+    code, out, _ = board(capsys, str(tmp_path), "--format", "json")
+    assert code == 0
+    table = next(t for t in json.loads(out)["tables"] if t["metric"] == "mean_return")
+    cells = table["rows"][0]["cells"]
+    assert "vs_hold" not in cells["hold"]
+    for method in ("better", "same"):
+        versus = cells[method]["vs_hold"]
+        assert versus["difference"] == pytest.approx(iqm(planted_values[method]) - 2.0)
+        rng = np.random.default_rng(5)
+        ours = np.asarray(planted_values[method])[rng.integers(0, 3, (20_000, 3))]
+        direct = np.percentile(stats.trim_mean(ours, 0.25, axis=1) - 2.0, [2.5, 97.5])
+        assert versus["ci_low"] == pytest.approx(direct[0], abs=0.15)
+        assert versus["ci_high"] == pytest.approx(direct[1], abs=0.15)
+    assert cells["better"]["vs_hold"]["ci_low"] > 0
+    assert cells["same"]["vs_hold"]["ci_low"] < 0 < cells["same"]["vs_hold"]["ci_high"]
+    code, markdown, _ = board(capsys, str(tmp_path))
+    better = cells["better"]["vs_hold"]
+    assert f"vs hold {better['difference']:+.2f} [{better['ci_low']:+.2f}, " in markdown
+    code, text, _ = board(capsys, str(tmp_path), "--format", "csv")
+    rows = list(csv.DictReader(io.StringIO(text)))
+    row = next(r for r in rows if r["method"] == "better" and r["metric"] == "mean_return")
+    assert float(row["vs_hold"]) == pytest.approx(better["difference"])

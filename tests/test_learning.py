@@ -121,8 +121,8 @@ def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(shared_cache: Path, tmp_
 
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     """After cloning, the actor's MSE on its own pairs is far below the untrained actor's
-    (down to what conflicting labels allow); after critic pre-training, the value loss on
-    held-out imitation rollouts is far lower."""
+    (and its floor, 0 with one label per state); after critic pre-training, the value loss
+    on held-out imitation rollouts is far lower."""
     budget = override(get_budget("smoke"), ["critic_steps=6144", "bc_epochs=200"])
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     try:
@@ -136,9 +136,11 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     finally:
         sim.close()
     assert figures["pairs"] > 10
-    # Tree nodes with several children are one observation with several labels, so some
-    # error is irreducible (bc_mse_floor); cloning must remove most of the rest.
+    # One label per state (ipt v2): no tree node with several children is an observation
+    # with several labels, so nothing is irreducible; cloning must remove most of the error.
+    assert figures["pairs"] == figures["distinct_observations"]
     floor = figures["bc_mse_floor"]
+    assert floor < 0.01, figures
     assert figures["bc_mse_before"] > floor + 0.1, figures
     assert figures["bc_mse_after"] - floor < 0.2 * (figures["bc_mse_before"] - floor), figures
     assert figures["critic_loss_after"] < 0.5 * figures["critic_loss_before"], figures

@@ -1,10 +1,12 @@
 """``ipt``: imitation pre-training (paper Alg. 3).
 
 1. Demonstrations: the tree paths the task extracts (the same tree the ``rxr_tree`` reset
-   source uses, from the shared cache). For every consecutive pair of states on a path, the
-   observation at ``x_k`` is labelled with the paper's ``a_k = beta (q_{k+1} - q_k)``,
-   beta = 2, expressed in policy action units (divided by the action scale) and clipped to
-   the action space.
+   source uses, from the shared cache). For every state ``x_k`` on a path, the observation
+   at ``x_k`` is labelled with the paper's ``a_k = beta (q_{k+1} - q_k)``, beta = 2,
+   expressed in policy action units (divided by the action scale) and clipped to the
+   action space, where ``x_{k+1}`` is its successor on the first path through it in the
+   task's order (for gait: the most-rotated path), so every state is one demonstration with
+   one label.
 2. Behaviour cloning: the actor's mean action regresses the labels (MSE), ``bc_epochs``
    epochs of Adam.
 3. Critic pre-training: rollouts of the imitation policy (``critic_steps`` environment steps,
@@ -12,8 +14,15 @@
    episode), so PPO does not start from a random critic that would wash the imitation policy
    out.
 
-It reports the actor's MSE on its own training pairs before and after cloning, and the
-critic's value loss on a held-out batch of imitation rollouts before and after.
+It reports the actor's MSE on its own training pairs before and after cloning, beside its
+floor (the lowest MSE any policy can reach on the pairs), and the critic's value loss on a
+held-out batch of imitation rollouts before and after.
+
+Version 2: one label per state. Version 1 labelled every edge of every path, and a G-RRT
+tree is bushy where it grows (the node nearest the samples collects many children, each a
+random action from it): at the small budget 1,599 edges started from 280 distinct states,
+so most states carried several unrelated labels, the MSE floor was 0.41 against 0.60 before
+cloning, and cloning could only learn their mean.
 """
 
 from __future__ import annotations
@@ -29,6 +38,7 @@ import torch
 
 from rxr_bench.ppo import LEARNING_THREADS, PPOConfig, torch_threads, value_targets
 from rxr_bench.pretraining import PretrainContext, Pretrainer
+from rxr_bench.progress import Progress
 from rxr_bench.task import ACTION_SCALE
 from rxr_bench.tree.cache import grow_or_load
 from rxr_bench.tree.grrt import TreeParams
@@ -51,14 +61,15 @@ def demonstrations(context: PretrainContext) -> tuple[np.ndarray, np.ndarray, di
     params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax)
     result = grow_or_load(sim, params, budget.tree_nodes, progress=context.progress)
     paths = extract(result.tree, context.task_name, budget.reset_nodes)
-    # Unique (state, next state) pairs, as the paper counts them: paths share their
-    # ancestors, and each edge is one demonstration however many paths run through it.
-    edges: dict[tuple[int, int], int] = {}
+    # One demonstration per state: paths share their ancestors, and a state's label is its
+    # successor on the first path through it (paths come in the task's order).
+    successor: dict[int, tuple[int, int]] = {}
     for path in paths.paths:
         for a, b in itertools.pairwise(path):
-            edges.setdefault((int(a), int(b)), int(path[-1]))
-    if not edges:
+            successor.setdefault(int(a), (int(b), int(path[-1])))
+    if not successor:
         raise RuntimeError("the tree has no path with two nodes to imitate")
+    edges = {(a, b): end for a, (b, end) in successor.items()}
     first_idx = np.array([a for a, _ in edges])
     second_idx = np.array([b for _, b in edges])
     readout = sim.readout(result.tree.states[first_idx])
@@ -156,12 +167,15 @@ class ImitationPretraining(Pretrainer):
         collector = net.collector(env, frames, iterations * frames)
         fixed = PPOConfig(**{**asdict(context.config), "lmbda": 1.0})
         observations, targets = [], []
+        bar = Progress(iterations * frames, "IPT critic rollouts", "step", enabled=context.progress)
         try:
             for batch in collector:
                 value_targets(batch, net, fixed)
                 observations.append(batch.get("critic_observation"))
                 targets.append(batch.get("value_target"))
+                bar.update(frames)
         finally:
+            bar.close()
             collector.shutdown()
         obs = torch.cat(observations, dim=1)  # [copies, steps, features]
         target = torch.cat(targets, dim=1)
