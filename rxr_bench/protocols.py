@@ -17,6 +17,7 @@ import numpy as np
 
 from rxr_bench.envs import EpisodeBatch
 from rxr_bench.evalset import EvalSet
+from rxr_bench.progress import Progress
 from rxr_bench.recording import Recorder
 from rxr_bench.simulator import STANDARD_GRAVITY, Simulator
 from rxr_bench.task import Task
@@ -94,6 +95,7 @@ def run_episodes(
     plan: EpisodePlan,
     recorder: Recorder | None = None,
     label: str = "",
+    bar: Progress | None = None,
 ) -> EpisodeRecords:
     """Run the deterministic ``policy`` (observations -> actions in [-1, 1], numpy) from the
     planned evaluation states; returns :class:`EpisodeRecords`. With a ``recorder``, every
@@ -128,6 +130,8 @@ def run_episodes(
         done |= info["terminated"]
         if recorder is not None:
             recorder.step(batch.readout, actions, active, active & info["terminated"])
+        if bar is not None:
+            bar.update(1)
         if done.all():
             break
     records = EpisodeRecords(
@@ -161,6 +165,7 @@ def evaluate_protocols(
     eval_set: EvalSet,
     protocols: list[Protocol],
     recorder: Recorder | None = None,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Every protocol's metrics; episodes shared between protocols with the same plan (and
     recorded once, labelled with the protocols that use them)."""
@@ -168,13 +173,17 @@ def evaluate_protocols(
     users: dict[EpisodePlan, list[str]] = {}
     for name, plan in plans.items():
         users.setdefault(plan, []).append(name)
+    horizons = sum(p.horizon if p.horizon is not None else task.episode_steps for p in users)
+    bar = Progress(horizons, "evaluate", "step", enabled=progress)
     cache: dict[EpisodePlan, EpisodeRecords] = {}
     results: dict[str, Any] = {}
     for protocol in protocols:
         plan = plans[protocol.name]
         if plan not in cache:
             label = "+".join(users[plan])
-            cache[plan] = run_episodes(policy, task, sim, eval_set, plan, recorder, label)
+            before = bar.n
+            cache[plan] = run_episodes(policy, task, sim, eval_set, plan, recorder, label, bar)
+            bar.update_to(before + (plan.horizon or task.episode_steps))
         records = cache[plan]
         metrics = protocol.score(records)
         missing = [m for m in protocol.metrics if m not in metrics]
@@ -194,4 +203,5 @@ def evaluate_protocols(
                 "success": records.success.astype(int).tolist(),
             },
         }
+    bar.close()
     return results

@@ -485,7 +485,7 @@ def evaluate_policy(
             },
         )
     try:
-        results = evaluate_protocols(policy, task, sim, eval_set, protocols, recorder)
+        results = evaluate_protocols(policy, task, sim, eval_set, protocols, recorder, progress)
         if recorder is not None:
             recorder.metrics({name: r["metrics"] for name, r in results.items()})
     finally:
