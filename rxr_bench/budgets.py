@@ -75,9 +75,9 @@ BUDGETS: dict[str, Budget] = {
         gc_anneal_steps=80_000, sgs_pool=256,
     ),
     "small": Budget(
-        name="small", version="3", tree_nodes=3000, reset_nodes=1600, kmax=16,
+        name="small", version="3", tree_nodes=4000, reset_nodes=2400, kmax=16,
         train_steps=250_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
-        bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=2000, seeds=3,
+        bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=1000, seeds=3,
         gc_anneal_steps=200_000, sgs_pool=256,
     ),
     "paper": Budget(
