@@ -22,7 +22,7 @@ def test_official_ids_match_the_builtin_plugins() -> None:
     registry = get_registry()
     assert registry.names("task") == OFFICIAL_TASKS
     assert registry.names("object") == OFFICIAL_OBJECTS
-    assert env_id("gait", "U") == "rxr_bench/Gait-U-v0"
+    assert env_id("gait", "U") == "rxr_bench/Gait-U-v1"
 
 
 @pytest.mark.parametrize(("task", "obj"), ENVS)
@@ -47,7 +47,7 @@ def test_check_env_passes_on_pybullet(obj: str) -> None:
 
 def test_unknown_ids_get_gymnasiums_did_you_mean() -> None:
     with pytest.raises(gymnasium.error.Error, match="Did you mean: `Gait-cube`"):
-        gymnasium.make("rxr_bench/Gait-cubee-v0")
+        gymnasium.make("rxr_bench/Gait-cubee-v1")
 
 
 def test_bad_actions_name_the_action_space() -> None:
@@ -138,7 +138,7 @@ def test_batched_env_resets_finished_copies_in_the_same_step() -> None:
             break
     assert terminated.tolist() == [True, False]
     assert info["_final_obs"].tolist() == [True, False]
-    assert rewards[0] == pytest.approx(DROP_PENALTY - 0.2 * (100 - taken))
+    assert rewards[0] == pytest.approx(DROP_PENALTY - 0.2 * (200 - taken))
     # Copy 0 starts again from the initial grasp: its observation is the grasp's.
     assert np.allclose(env.batch.states[0], sim.initial_state())
     assert not np.array_equal(info["final_obs"][0], obs[0])

@@ -173,7 +173,7 @@ def test_evaluate_on_sim2real_prints_the_table_and_the_leaderboard_shows_the_gap
         ("revolutions on hardware targets", "mean_speed"),
     }
     speed = tables[("revolutions on hardware targets", "mean_speed")]
-    assert speed["task_version"] == 'gait v2 {"transfer": true}'
+    assert speed["task_version"] == 'gait v3 {"transfer": true}'
     assert speed["methods"] == ["fi · sim", "fi · sim2real", "fi · sim2real gap"]
     cells = speed["rows"][0]["cells"]
     sim = json.loads((smoke_run / "targets" / "sim-revolutions.json").read_text())

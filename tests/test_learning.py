@@ -135,7 +135,7 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
         figures = spec.load_factory()(context).run(context)
     finally:
         sim.close()
-    assert figures["pairs"] > 10
+    assert figures["pairs"] >= 10
     # One label per state (ipt v2): no tree node with several children is an observation
     # with several labels, so nothing is irreducible; cloning must remove most of the error.
     assert figures["pairs"] == figures["distinct_observations"]

@@ -20,7 +20,7 @@ BUILTIN_NAMES = {
     "hardware_target": ["dynamixel", "sim", "sim2real"],
     "task": ["g2r", "gait", "reorient"],
     "object": ["L", "U", "cube", "cuboid", "cuboid_long", "cylinder", "sphere"],
-    "method": ["er", "fi", "fi_ipt", "gc", "rxr", "rxr_ipt", "sgs"],
+    "method": ["er", "fi", "fi_ipt", "gc", "hold", "random", "rxr", "rxr_ipt", "sgs"],
     "protocol": ["returns", "revolutions", "success_rate"],
 }
 

@@ -86,7 +86,7 @@ def test_a_plugin_that_raises_on_import_is_listed_as_failed_and_the_rest_work(
     assert broken["distribution"] == "rxr-bench-broken-plugin"
     assert "a_dependency_that_is_not_installed" in broken["error"]
     assert any(r["name"] == "jittered_fi" for r in listing["components"]["reset_source"])
-    assert len(listing["components"]["method"]) == 8
+    assert len(listing["components"]["method"]) == 10
     warnings = [line for line in result.stderr.splitlines() if "rxr-bench-broken-plugin" in line]
     assert len(warnings) == 1
 

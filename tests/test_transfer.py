@@ -42,14 +42,15 @@ def _rotation_reward(task, sim, rate: float, speed_target: float) -> float:
 
 def test_the_target_speed_reward_peaks_at_the_target(sim) -> None:
     task = load_task("gait", {"target_speed": 0.4})
-    tracked = {r: _rotation_reward(task, sim, r, 0.4) for r in (0.0, 0.2, 0.4, 0.6, 1.0)}
+    tracked = {r: _rotation_reward(task, sim, r, 0.4) for r in (0.0, 0.2, 0.4, 0.5, 0.6)}
     assert max(tracked, key=tracked.get) == 0.4
-    assert tracked[0.6] < tracked[0.4] and tracked[1.0] < tracked[0.6]
+    assert tracked[0.5] < tracked[0.4] and tracked[0.6] < tracked[0.5]
     assert tracked[0.2] < tracked[0.4]
-    maximised = {r: _rotation_reward(task, sim, r, 0.0) for r in (0.4, 1.0)}
-    assert maximised[1.0] > maximised[0.4]  # speed target 0: the benchmark's maximising reward
+    maximised = {r: _rotation_reward(task, sim, r, 0.0) for r in (0.4, 0.6, 1.0)}
+    assert maximised[0.6] > maximised[0.4]  # speed target 0: the benchmark's maximising reward
+    assert maximised[1.0] == pytest.approx(maximised[0.6])  # paid up to 0.6 rad/s, no more
     assert maximised[0.4] == pytest.approx(tracked[0.4])  # both equal up to the target
-    with pytest.raises(UsageError, match=r"target_speed must be within 0\.\.1"):
+    with pytest.raises(UsageError, match=r"target_speed must be within 0\.\.0\.6"):
         load_task("gait", {"target_speed": 2.0})
     with pytest.raises(UsageError, match="no option 'speed'"):
         load_task("gait", {"speed": 2.0})
@@ -85,11 +86,11 @@ def test_the_batch_applies_each_stage_and_lifts_them_outside_training(sim) -> No
     assert np.allclose(batch.episodes.speed_target, 0.4)
     pushed = 0
     frictions = set()
-    for _ in range(120):
+    for _ in range(240):  # friction is redrawn once per episode (200 steps)
         pushes = batch.transfer.advance()
         pushed += 0 if pushes is None else int((np.abs(pushes).sum(axis=-1) > 0).sum())
         frictions.add(batch.transfer.friction)
-    assert 0.05 * 960 < pushed < 0.15 * 960  # 10 % of copy-steps
+    assert 0.05 * 1920 < pushed < 0.15 * 1920  # 10 % of copy-steps
     assert len(frictions) >= 2 and all(0.6 <= f <= 1.4 for f in frictions)
     batch.set_training_progress(None)
     assert math.isinf(sim.params.velocity_limit) and sim.params.latency == 0.0
