@@ -5,16 +5,25 @@ overridden budget is recorded as ``<name>+custom`` with the values actually used
 shares a leaderboard cell with the named one.
 
 Sizes on a 2-core machine (measured): the gait environment steps at ~1,400-1,700 env
-steps/s batched (16 copies, MuJoCo, 2 threads); PPO trains at ~800 env steps/s including
-updates and resets (``small``, rxr_ipt on the cube: 251,904 steps in 320 s), so ``small``
-(250k steps, a 1,500-node tree) takes about 7 minutes with the tree cached. ``mini`` (98k
-steps, the same tree) is the largest budget whose table of 4 methods x 2 objects x 3 seeds
-finishes in about an hour on 2 cores: measured
-53 min for those 24 runs, two at a time with one simulator thread each (about 4.4 min a run,
-trees already cached).
+steps/s batched (16 copies, MuJoCo, 2 threads); PPO trains at ~700-1,000 env steps/s
+including updates and resets. ``small`` (version 3), rxr_ipt on the cube from an empty tree
+cache, took 13 min 34 s: the 4,000-node tree 3.3 min (~20 nodes/s), the whole-episode check
+of its 2,400 path nodes 3.4 min (~12 states/s; 1,931 hold), imitation pre-training under
+1 min, 251,904 PPO steps in 350 s, the 1,000-node evaluation tree and its check 1.1 min, the
+evaluation 6 s. With the trees and their checks cached a run takes about 7 minutes. ``mini``
+(98k steps, a 1,500-node tree) is the largest budget whose table of 4 methods x 2 objects x 3
+seeds finished in about an hour on 2 cores: 53 min for those 24 runs, two at a time with one
+simulator thread each (trees already cached).
 
 Version history: 2 (all budgets) added the evaluation set (``eval_tree_nodes``,
-``eval_episodes`` episodes from its paths instead of repeats of the initial grasp).
+``eval_episodes`` episodes from its paths instead of repeats of the initial grasp). 3
+(``small``): a 4,000-node tree with 2,400 path nodes for resets and imitation (was 1,500 and
+300), and a 1,000-node evaluation tree (was 2,000). With one label per state (IPT v2) and only
+states that hold a whole episode (rxr_tree v2), version 2's sizes would leave about 40
+demonstrations (the distinct states on the cube tree's 300 path nodes) and fewer than 300
+resets; version 3 gives 662 demonstrations and 1,931 resets on the cube, and the
+whole-episode checks fit in the main job's 20 minutes with the smaller evaluation tree (119
+of its 199 path nodes hold, for the 32 evaluation episodes).
 """
 
 from __future__ import annotations
