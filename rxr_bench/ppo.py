@@ -62,7 +62,7 @@ class PPOConfig:
     """Two hidden layers of 256: the usual size for 15-joint hands (OpenAI, HORA use more)."""
     learning_rate: float = 3e-4
     gamma: float = 0.99
-    """10 s episodes at 10 Hz: a horizon of ~100 steps."""
+    """An effective horizon of ~100 steps (10 s at 10 Hz), half of a 20-s gait episode."""
     lmbda: float = 0.95
     clip_epsilon: float = 0.2
     entropy_coeff: float = 0.0
