@@ -168,22 +168,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             f"({summary['simulator']}, budget {summary['budget']}, seed {summary['seed']}): "
             f"{summary['train_steps_done']} steps in {summary['train_seconds']:.0f} s"
         )
+        from rxr_bench.cli_results import format_evaluation
+
         print(format_evaluation(summary["evaluation"]))
         print(f"run directory: {summary['run_dir']}")
     return 0
-
-
-def format_evaluation(evaluation: dict) -> str:
-    """One line per protocol: its metrics, on which evaluation set."""
-    eval_set = evaluation["eval_set"]
-    lines = [
-        f"evaluation on {eval_set['episodes']} states of evaluation set v{eval_set['version']} "
-        f"({eval_set['digest']}):"
-    ]
-    for name, result in evaluation["protocols"].items():
-        metrics = ", ".join(f"{k} {v:.3g}" for k, v in result["metrics"].items())
-        lines.append(f"  {name:<13} {metrics} ({result['episodes']} episodes)")
-    return "\n".join(lines)
 
 
 def cmd_check_sim(args: argparse.Namespace) -> int:

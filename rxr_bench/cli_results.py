@@ -13,6 +13,20 @@ from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
 
 
+def format_evaluation(evaluation: dict) -> str:
+    """One line per protocol: its metrics, on which evaluation set."""
+    eval_set = evaluation["eval_set"]
+    lines = [
+        f"evaluation on {eval_set['episodes']} states of evaluation set v{eval_set['version']} "
+        f"({eval_set['digest']}):"
+    ]
+    for name, result in evaluation["protocols"].items():
+        metrics = ", ".join(f"{k} {v:.3g}" for k, v in result["metrics"].items())
+        where = " from the placed start grasp" if result.get("from_grasp") else ""
+        lines.append(f"  {name:<13} {metrics} ({result['episodes']} episodes{where})")
+    return "\n".join(lines)
+
+
 def _categories() -> dict[str, str]:
     return {e.spec.name: e.spec.category for e in get_registry().entries("object")}
 
@@ -74,8 +88,6 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(evaluation, indent=2))
     else:
-        from rxr_bench.cli import format_evaluation
-
         print(format_evaluation(evaluation))
     return 0
 

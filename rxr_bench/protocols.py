@@ -193,6 +193,7 @@ def evaluate_protocols(
             "version": protocol.version,
             "episodes": len(records),
             "horizon": plan.horizon or task.episode_steps,
+            "from_grasp": plan.from_grasp,
             "metrics": {k: float(v) for k, v in metrics.items()},
             "leaderboard": list(protocol.leaderboard),
             "lower_is_better": list(protocol.lower_is_better),
