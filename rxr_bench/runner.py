@@ -348,19 +348,9 @@ class Run:
             self.write_evaluation(evaluation)
         finally:
             sim.close()
-        return {
-            "run_dir": str(self.directory),
-            "method": request.method,
-            "task": request.task,
-            "object": request.object,
-            "simulator": request.simulator,
-            "seed": request.seed,
-            "budget": budget.name,
-            "train_steps_done": trainer.steps,
-            "train_seconds": trainer.wall_time(),
-            "final_curve_row": trainer.curve[-1] if trainer.curve else None,
-            "evaluation": evaluation,
-        }
+        last_row = trainer.curve[-1] if trainer.curve else None
+        return self._summary(request, budget, evaluation, trainer.steps, trainer.wall_time(),
+                             last_row)  # fmt: skip
 
     def _reference_stages(self, resolved: ResolvedRun, budget: Budget) -> dict[str, Any]:
         """A reference policy: nothing to train, the same evaluation as every method."""
@@ -377,6 +367,10 @@ class Run:
             self.write_evaluation(evaluation)
         finally:
             sim.close()
+        return self._summary(request, budget, evaluation, 0, 0.0, None)
+
+    def _summary(self, request: RunRequest, budget: Budget, evaluation: dict[str, Any],
+                 steps: int, seconds: float, last_row: dict | None) -> dict[str, Any]:  # fmt: skip
         return {
             "run_dir": str(self.directory),
             "method": request.method,
@@ -385,9 +379,9 @@ class Run:
             "simulator": request.simulator,
             "seed": request.seed,
             "budget": budget.name,
-            "train_steps_done": 0,
-            "train_seconds": 0.0,
-            "final_curve_row": None,
+            "train_steps_done": steps,
+            "train_seconds": seconds,
+            "final_curve_row": last_row,
             "evaluation": evaluation,
         }
 

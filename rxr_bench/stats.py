@@ -30,6 +30,22 @@ def _pooled_iqm(*samples: np.ndarray, axis: int = -1) -> np.ndarray:
     return stats.trim_mean(np.concatenate(samples, axis=axis), 0.25, axis=axis)
 
 
+def _percentile_interval(samples: tuple[np.ndarray, ...], statistic, confidence: float,
+                         resamples: int, seed: int) -> tuple[float, float]:  # fmt: skip
+    """scipy's percentile bootstrap of ``statistic`` over independently resampled ``samples``."""
+    result = stats.bootstrap(
+        samples,
+        statistic,
+        n_resamples=resamples,
+        confidence_level=confidence,
+        method="percentile",
+        vectorized=True,
+        rng=np.random.default_rng(seed),
+    )
+    interval = result.confidence_interval
+    return (float(interval.low), float(interval.high))
+
+
 def bootstrap_ci(
     strata: Sequence[Sequence[float] | np.ndarray],
     confidence: float = CONFIDENCE,
@@ -45,17 +61,7 @@ def bootstrap_ci(
     if all(np.all(s == s[0]) for s in samples) and len({float(s[0]) for s in samples}) == 1:
         value = float(samples[0][0])
         return (value, value)
-    result = stats.bootstrap(
-        samples,
-        _pooled_iqm,
-        n_resamples=resamples,
-        confidence_level=confidence,
-        method="percentile",
-        vectorized=True,
-        rng=np.random.default_rng(seed),
-    )
-    interval = result.confidence_interval
-    return (float(interval.low), float(interval.high))
+    return _percentile_interval(samples, _pooled_iqm, confidence, resamples, seed)
 
 
 def difference_ci(
@@ -84,14 +90,5 @@ def difference_ci(
     def statistic(*resampled: np.ndarray, axis: int = -1) -> np.ndarray:
         return _pooled_iqm(*resampled[:k], axis=axis) - _pooled_iqm(*resampled[k:], axis=axis)
 
-    result = stats.bootstrap(
-        samples,
-        statistic,
-        n_resamples=resamples,
-        confidence_level=confidence,
-        method="percentile",
-        vectorized=True,
-        rng=np.random.default_rng(seed),
-    )
-    interval = result.confidence_interval
-    return (difference, float(interval.low), float(interval.high))
+    low, high = _percentile_interval(samples, statistic, confidence, resamples, seed)
+    return (difference, low, high)
