@@ -23,7 +23,8 @@ def format_evaluation(evaluation: dict) -> str:
     for name, result in evaluation["protocols"].items():
         metrics = ", ".join(f"{k} {v:.3g}" for k, v in result["metrics"].items())
         where = " from the placed start grasp" if result.get("from_grasp") else ""
-        lines.append(f"  {name:<13} {metrics} ({result['episodes']} episodes{where})")
+        label = f"{name} v{result['version']}"
+        lines.append(f"  {label:<16} {metrics} ({result['episodes']} episodes{where})")
     return "\n".join(lines)
 
 
