@@ -20,7 +20,7 @@ from rxr_bench.evalset import EvalSet
 from rxr_bench.progress import Progress
 from rxr_bench.recording import Recorder
 from rxr_bench.simulator import STANDARD_GRAVITY, Simulator
-from rxr_bench.task import Task
+from rxr_bench.task import HELD_TIPS, Task
 
 
 @dataclass(frozen=True)
@@ -59,6 +59,10 @@ class EpisodeRecords:
     dropped: np.ndarray
     rotation_z: np.ndarray
     """Accumulated rotation about z at the last step before a drop (or at the end)."""
+    held_rotation_z: np.ndarray
+    """The same, counting only steps that end with the object held (at least
+    ``HELD_TIPS`` fingertips touching): what a person counting revolutions counts, never
+    the spin of an object flung out of the fingers before it has fallen."""
     held_steps: np.ndarray
     """Control steps before the drop (the whole episode when none)."""
     length: np.ndarray
@@ -113,6 +117,7 @@ def run_episodes(
     success = np.zeros(count, dtype=bool)
     dropped = np.zeros(count, dtype=bool)
     rotation = np.zeros(count)
+    held_rotation = np.zeros(count)
     held = np.zeros(count, dtype=int)
     length = np.zeros(count, dtype=int)
     for _ in range(horizon):
@@ -125,6 +130,8 @@ def run_episodes(
         drop_now = active & info["dropped"]
         dropped |= drop_now
         keep = active & ~info["dropped"]
+        in_hand = keep & (info["tips_in_contact"] >= HELD_TIPS)
+        held_rotation[in_hand] += info["rotation_z"][in_hand] - rotation[in_hand]
         rotation[keep] = info["rotation_z"][keep]
         held[keep] += 1
         done |= info["terminated"]
@@ -139,6 +146,7 @@ def run_episodes(
         success=success,
         dropped=dropped,
         rotation_z=rotation,
+        held_rotation_z=held_rotation,
         held_steps=held,
         length=length,
         control_dt=sim.hand.control_dt,
@@ -200,6 +208,7 @@ def evaluate_protocols(
             "per_episode": {
                 "returns": records.returns.tolist(),
                 "rotation_z": records.rotation_z.tolist(),
+                "held_rotation_z": records.held_rotation_z.tolist(),
                 "held_steps": records.held_steps.tolist(),
                 "success": records.success.astype(int).tolist(),
             },

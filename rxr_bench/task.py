@@ -39,6 +39,11 @@ DROP_PENALTY = -10.0
 rotation can earn before a drop, so dropping never pays (see the gait module)."""
 MIN_TIPS_FOR_GRASP = 3
 """Three fingertip contacts are the fewest that hold without torsional friction (paper)."""
+HELD_TIPS = 2
+"""Fingertips that must touch for a step's rotation to count as turned in the hand (the
+revolutions protocol and the simulated targets): two, the fewest for a precision grasp (the
+tree's own condition on its nodes), so a gait's re-grasps with fingers lifted still count
+and an object flung out of the fingers, spinning as it falls, does not."""
 
 
 def canonical_quat(q: np.ndarray) -> np.ndarray:

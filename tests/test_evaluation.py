@@ -38,6 +38,7 @@ def records(rotation, held, dropped, returns=None, success=None) -> EpisodeRecor
         success=np.asarray(success if success is not None else np.zeros(n), dtype=bool),
         dropped=np.asarray(dropped, dtype=bool),
         rotation_z=np.asarray(rotation, dtype=float),
+        held_rotation_z=np.asarray(rotation, dtype=float),
         held_steps=np.asarray(held),
         length=np.asarray(held) + np.asarray(dropped, dtype=int),
         control_dt=0.1,
@@ -185,6 +186,19 @@ def test_revolutions_trials_start_from_the_placed_grasp(parts, monkeypatch) -> N
     hold = reference_policy("hold", sim.hand.n_joints)
     held = run_episodes(hold, task, sim, eval_set, plan)
     assert not held.dropped.any() and np.all(held.length == 600)
+    # every step held: the rotation counted in the hand is all the rotation
+    assert np.allclose(held.held_rotation_z, held.rotation_z) and held.rotation_z.any()
+
+
+def test_revolutions_count_only_rotation_turned_in_the_hand() -> None:
+    """A trial whose object spun 3 turns after leaving the fingers (held rotation 0.5 rad)
+    counts 0 revolutions, not 3."""
+    two_pi = 2 * math.pi
+    rec = records(rotation=[3 * two_pi, two_pi + 0.2], held=[40, 600], dropped=[True, False])
+    rec.held_rotation_z[:] = [0.5, two_pi + 0.2]
+    scores = Revolutions().score(rec)
+    assert scores["median_revolutions"] == 0.5  # whole turns 0 and 1
+    assert scores["mean_rotation_z"] == pytest.approx((0.5 + two_pi + 0.2) / 2)
 
 
 def test_reference_methods_train_nothing_and_are_evaluated_like_any_method(

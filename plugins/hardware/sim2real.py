@@ -23,8 +23,9 @@ the sim-to-real gap is measured against. Trials are consecutive, each homing to 
 documented start grasp placed with trial ``i``'s error, as the ``revolutions`` protocol's
 trial ``i`` is (the simulator settles it under the trial's friction and offsets);
 the random draws of trial ``i`` come from ``seed`` and ``i`` alone, so a rerun repeats it.
-Revolutions come from the simulated object: the accumulated twist about +z before the object
-falls ``DROP_MARGIN`` below its start (the task's drop rule).
+Revolutions come from the simulated object: the accumulated twist about +z, over the steps
+that end with at least two fingertips on it (as the ``revolutions`` protocol counts), before
+the object falls ``DROP_MARGIN`` below its start (the task's drop rule).
 """
 
 from __future__ import annotations
@@ -44,7 +45,7 @@ from rxr_bench.hardware import (
 )
 from rxr_bench.plugins import get_registry
 from rxr_bench.simulator import Simulator
-from rxr_bench.task import fallen, twist_about_z
+from rxr_bench.task import HELD_TIPS, fallen, twist_about_z
 from rxr_bench.transfer import NO_LIMITS, SimToRealLimits
 
 
@@ -63,7 +64,8 @@ class SimulatedMonitor(TrialMonitor):
         if self.target.diverged or fallen(pos[2], self.start_z):
             self.fell = True
             return True
-        self.rotation += float(twist_about_z(self.quat, quat))
+        if int(np.count_nonzero(self.target.tip_contact())) >= HELD_TIPS:
+            self.rotation += float(twist_about_z(self.quat, quat))
         self.quat = quat
         return False
 
@@ -130,6 +132,12 @@ class SimulatedHand(HardwareTarget):
         else:
             self.state = result.states[:, 0]
         return self._reading()
+
+    def tip_contact(self) -> np.ndarray:
+        """(5,) bool: which fingertips touch the simulated object (the simulator's contacts,
+        whatever the touch sensors' threshold)."""
+        assert self.sim is not None and self.state is not None
+        return self.sim.readout(self.state).tip_contact[0]
 
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         assert self.sim is not None and self.state is not None

@@ -9,9 +9,14 @@ real hand, with its own seeded placement error (up to 2 mm and 3°,
 :func:`rxr_bench.grasp.placed`): trial ``i`` is the same in ``evaluate``, in a run's own
 evaluation and on the ``sim`` target.
 
-Version 2: trials from the placed start grasp. Version 1 started them from the first ten
-evaluation-set states, half of which fell by themselves, so every table read 0 revolutions
-whatever a policy did.
+Only rotation turned in the hand counts: a step's turn counts when it ends with at least two
+fingertips on the object (``HELD_TIPS``), so an object flung out of the fingers and spinning
+before it has fallen the drop margin adds nothing (measured before this rule: a policy
+flung the cube and was credited 4 revolutions at 7.6 rad/s in 3.6 s).
+
+Version 2: trials from the placed start grasp, rotation counted while held. Version 1
+started them from the first ten evaluation-set states, half of which fell by themselves, so
+every table read 0 revolutions whatever a policy did.
 """
 
 from __future__ import annotations
@@ -41,4 +46,4 @@ class Revolutions(Protocol):
 
     def score(self, records: EpisodeRecords) -> dict[str, float]:
         seconds = np.maximum(records.held_steps, 1) * records.control_dt
-        return revolution_summary(records.rotation_z, seconds)
+        return revolution_summary(records.held_rotation_z, seconds)
