@@ -257,6 +257,9 @@ def test_hold_results_are_cached_and_a_broken_cache_is_rechecked(sim, tmp_path, 
     assert calls == [12]
     again = node_holds(sim, result.tree, result.key, nodes[::2], check, store)
     assert calls == [12] and np.array_equal(again, first[::2])
+    smaller = result.tree.truncated(6)  # the same key's first nodes: still cached
+    assert np.array_equal(node_holds(sim, smaller, result.key, nodes[:6], check, store), first[:6])
+    assert calls == [12]
     holds_path(store, result.key, check).write_bytes(b"not a zip")
     rechecked = node_holds(sim, result.tree, result.key, nodes, check, store)
     assert calls == [12, 12] and np.array_equal(rechecked, first)

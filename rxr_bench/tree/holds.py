@@ -5,10 +5,11 @@ that passes it can still be slipping, and measured on 1,500-node gait trees only
 and 54 % (U) of the nodes held 10 s under constant setpoints. Every state a tree hands out
 (``rxr_tree`` resets, evaluation sets) must hold a whole episode, so the selected nodes are
 checked again with the episode check (:func:`~rxr_bench.resets.episode_check`) and the ones
-that fall are left out. A check of the selected nodes afterwards costs about a second per 25
-nodes for a 20-s episode on 2 cores, where the same check inside growth would hold every
-candidate of every expansion that long (several times the growth time); the paper's 2-s
-check stays the growth criterion, so trees (and ablations of the check) are unchanged.
+that fall are left out. A check of the selected nodes afterwards costs about a second per 12
+nodes for a 20-s episode on 2 cores (3.4 min for the small budget's 2,400), where the same
+check inside growth would hold every candidate of every expansion that long (several times
+the growth time); the paper's 2-s check stays the growth criterion, so trees (and ablations
+of the check) are unchanged.
 
 The results are stored as ``<key>.holds-<check tag>.npz`` (arrays ``checked`` and ``holds``
 over the tree's nodes, never pickle) and extended when more nodes are asked about.
@@ -40,23 +41,29 @@ def holds_path(store: TreeStore, key: str, check: StabilityCheck) -> Path:
 
 
 def _load(path: Path, size: int, tree: Tree) -> tuple[np.ndarray, np.ndarray]:
+    """The stored results, over at least ``size`` nodes (more when a larger tree of the same
+    key was checked before: the first n nodes of a larger tree are the n-node tree)."""
     checked, holds = np.zeros(size, dtype=bool), np.zeros(size, dtype=bool)
     if not path.exists():
         return checked, holds
     try:
         with np.load(path, allow_pickle=False) as data:
             old_checked, old_holds = data["checked"], data["holds"]
-            digest = str(data["states_sha"])
-        n = min(len(old_checked), size)
-        if digest != _states_digest(tree.states[: len(old_checked)]):
-            raise ValueError("made for other tree states")
-        checked[:n], holds[:n] = old_checked[:n], old_holds[:n] & old_checked[:n]
+            digest = str(data["root_sha"])
+        if old_checked.shape != old_holds.shape or old_checked.ndim != 1:
+            raise ValueError("arrays of different shapes")
+        if digest != _states_digest(tree.states[:1]):
+            raise ValueError("made for another tree")
+        n = len(old_checked)
+        if n > size:
+            checked, holds = np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+        checked[:n], holds[:n] = old_checked, old_holds & old_checked
     except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
         print(
             f"rxr-bench: warning: hold cache {path} is unusable ({exc}); rechecking",
             file=sys.stderr,
         )
-        checked[:], holds[:] = False, False
+        checked, holds = np.zeros(size, dtype=bool), np.zeros(size, dtype=bool)
     return checked, holds
 
 
@@ -103,6 +110,6 @@ def _save(path: Path, checked: np.ndarray, holds: np.ndarray, tree: Tree) -> Non
         buffer,
         checked=checked[:last],
         holds=holds[:last],
-        states_sha=np.array(_states_digest(tree.states[:last])),
+        root_sha=np.array(_states_digest(tree.states[:1])),
     )
     write_bytes(path, buffer.getvalue())
