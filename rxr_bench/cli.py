@@ -332,6 +332,8 @@ def reset_state_report(sim, result, task_name: str, reset_nodes: int, sample: in
 
 
 def cmd_resets(args: argparse.Namespace) -> int:
+    import inspect
+
     from rxr_bench.budgets import get_budget
     from rxr_bench.build import build_simulator
     from rxr_bench.envs import load_task
@@ -357,7 +359,8 @@ def cmd_resets(args: argparse.Namespace) -> int:
         for spec in specs:
             options = {k: v for k, v in sized.items() if k in spec.defaults()}
             factory = spec.load_factory()
-            progress = {"progress": True} if spec.name == "rxr_tree" else {}
+            takes = "progress" in inspect.signature(factory).parameters
+            progress = {"progress": True} if takes else {}
             source = factory(sim, args.task, seed=args.seed, **options, **progress)
             report[spec.name] = source_statistics(sim, source, task, sample=args.sample)
     finally:

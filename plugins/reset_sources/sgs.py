@@ -27,6 +27,7 @@ from rxr_bench.grasp import (
     ray_entries,
 )
 from rxr_bench.hand import finger_ik
+from rxr_bench.progress import Progress
 from rxr_bench.resets import ResetSource, StabilityCheck, episode_check
 from rxr_bench.rotations import quat_from_axis_angle, quat_multiply, uniform_quaternions
 from rxr_bench.simulator import Simulator
@@ -51,6 +52,7 @@ class StableGraspSampler(ResetSource):
         pool: int = 256,
         max_rounds: int = 64,
         episode_hold: bool = True,
+        progress: bool = False,
     ) -> None:
         super().__init__(sim, task, seed)
         self.checks = [StabilityCheck()]
@@ -59,10 +61,12 @@ class StableGraspSampler(ResetSource):
         rng = np.random.default_rng(seed)
         found: list[np.ndarray] = []
         self.candidates = 0
-        for _ in range(max_rounds):
-            if sum(len(f) for f in found) >= pool:
-                break
-            found.append(self._round(rng))
+        with Progress(pool, "sgs grasps", "grasp", enabled=progress) as bar:
+            for _ in range(max_rounds):
+                if sum(len(f) for f in found) >= pool:
+                    break
+                found.append(self._round(rng))
+                bar.update_to(min(pool, sum(len(f) for f in found)), tried=self.candidates)
         states = np.concatenate(found) if found else np.empty((0, sim.state_size))
         if len(states) == 0:
             raise RuntimeError(f"sgs found no stable grasp of {sim.geometry.name}")
