@@ -16,7 +16,7 @@ def test_a_slower_environment_step_fails_its_benchmark(monkeypatch: pytest.Monke
     original = EpisodeBatch.step
 
     def slow_step(self, actions):
-        time.sleep(0.02)
+        time.sleep(0.05)  # ~5x a 16-copy step: clear of the ratio's run-to-run spread
         return original(self, actions)
 
     monkeypatch.setattr(EpisodeBatch, "step", slow_step)
