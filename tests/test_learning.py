@@ -146,6 +146,25 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     assert figures["critic_loss_after"] < 0.5 * figures["critic_loss_before"], figures
 
 
+def test_the_ipt_beta_option_scales_the_labels(shared_cache: Path) -> None:
+    """``beta`` (the paper's label scale) reaches the labels: halving it halves every label
+    the action bound did not clip."""
+    from rxr_bench_plugins.pretraining.ipt import demonstrations
+
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    try:
+        context = PretrainContext(sim, task, "gait", None, None, PPOConfig(),
+                                  get_budget("smoke"), seed=0)  # fmt: skip
+        obs2, labels2, _ = demonstrations(context, 2.0)
+        obs1, labels1, _ = demonstrations(context, 1.0)
+    finally:
+        sim.close()
+    assert np.array_equal(obs1, obs2)
+    unclipped = np.abs(labels2) < 1.0
+    assert unclipped.any()
+    assert np.allclose(labels1[unclipped], labels2[unclipped] / 2, atol=1e-6)
+
+
 def test_collected_actions_are_the_losss_gaussian(tmp_path: Path) -> None:
     """The collectors' sampler draws from the Gaussian the loss scores: standardised draws
     are N(0, 1), and at the parameters they were drawn with the loss's log-probs equal the

@@ -55,7 +55,9 @@ CRITIC_LEARNING_RATE = 1e-3
 """Higher than PPO's: the critic starts at zero and must reach returns of order 10."""
 
 
-def demonstrations(context: PretrainContext) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
+def demonstrations(
+    context: PretrainContext, beta: float = BETA
+) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """(observations, labels) from the task's tree paths, and where the tree came from."""
     budget, sim = context.budget, context.sim
     params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax)
@@ -79,7 +81,7 @@ def demonstrations(context: PretrainContext) -> tuple[np.ndarray, np.ndarray, di
         goal = np.repeat(result.tree.quat[:1], len(first_idx), axis=0)
     observations = context.task.policy_observation(readout, goal).astype(np.float32)
     delta = result.tree.q[second_idx] - result.tree.q[first_idx]
-    labels = np.clip(BETA * delta / ACTION_SCALE, -1.0, 1.0).astype(np.float32)
+    labels = np.clip(beta * delta / ACTION_SCALE, -1.0, 1.0).astype(np.float32)
     source = {"tree_key": result.key, "tree_path": str(result.path), "tree_nodes": len(result.tree)}
     return observations, labels, source
 
@@ -134,7 +136,7 @@ class ImitationPretraining(Pretrainer):
         self.beta = beta
 
     def run(self, context: PretrainContext) -> dict[str, Any]:
-        observations, labels, source = demonstrations(context)
+        observations, labels, source = demonstrations(context, self.beta)
         actor = context.net.actor
         obs = torch.from_numpy(observations)
         target = torch.from_numpy(labels)
