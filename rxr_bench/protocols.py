@@ -35,6 +35,10 @@ class EpisodePlan:
     horizon: int | None = None
     from_grasp: bool = False
 
+    def steps(self, task: Task) -> int:
+        """The control steps each episode runs at most."""
+        return self.horizon if self.horizon is not None else task.episode_steps
+
 
 def plan_starts(
     plan: EpisodePlan, task: Task, sim: Simulator, eval_set: EvalSet
@@ -107,7 +111,7 @@ def run_episodes(
     sim.set_gravity(STANDARD_GRAVITY)  # full gravity, whatever a curriculum left it at
     starts, goals = plan_starts(plan, task, sim, eval_set)
     count = len(starts)
-    horizon = plan.horizon if plan.horizon is not None else task.episode_steps
+    horizon = plan.steps(task)
     batch = EpisodeBatch(task, sim, count, "down", None)
     batch.reset(np.arange(count), np.random.default_rng(0), states=starts, goals=goals)
     if recorder is not None:
@@ -181,8 +185,7 @@ def evaluate_protocols(
     users: dict[EpisodePlan, list[str]] = {}
     for name, plan in plans.items():
         users.setdefault(plan, []).append(name)
-    horizons = sum(p.horizon if p.horizon is not None else task.episode_steps for p in users)
-    bar = Progress(horizons, "evaluate", "step", enabled=progress)
+    bar = Progress(sum(p.steps(task) for p in users), "evaluate", "step", enabled=progress)
     cache: dict[EpisodePlan, EpisodeRecords] = {}
     results: dict[str, Any] = {}
     for protocol in protocols:
@@ -191,7 +194,7 @@ def evaluate_protocols(
             label = "+".join(users[plan])
             before = bar.n
             cache[plan] = run_episodes(policy, task, sim, eval_set, plan, recorder, label, bar)
-            bar.update_to(before + (plan.horizon or task.episode_steps))
+            bar.update_to(before + plan.steps(task))  # episodes that all ended early
         records = cache[plan]
         metrics = protocol.score(records)
         missing = [m for m in protocol.metrics if m not in metrics]
@@ -200,7 +203,7 @@ def evaluate_protocols(
         results[protocol.name] = {
             "version": protocol.version,
             "episodes": len(records),
-            "horizon": plan.horizon or task.episode_steps,
+            "horizon": plan.steps(task),
             "from_grasp": plan.from_grasp,
             "metrics": {k: float(v) for k, v in metrics.items()},
             "leaderboard": list(protocol.leaderboard),

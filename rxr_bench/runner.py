@@ -226,17 +226,11 @@ class Run:
         net.load_state_dict(state["net"])
         return net
 
-    def reference_policy(self) -> str | None:
-        """The reference policy the run's method evaluates instead of training, if any."""
-        request = RunRequest(**self.config()["request"])
-        spec = get_registry().get("method", request.method)
-        return getattr(spec, "reference_policy", None)
-
     def policy(self, task, sim) -> tuple[Policy, int]:
         """The run's deterministic policy (numpy observations -> actions) and the training
         steps behind it: the checkpoint's mean action, or the method's reference policy."""
         request = RunRequest(**self.config()["request"])
-        reference = self.reference_policy()
+        reference = getattr(get_registry().get("method", request.method), "reference_policy", None)
         if reference is not None:
             return reference_policy(reference, sim.hand.n_joints, request.seed), 0
         state = self.load_checkpoint()
@@ -281,8 +275,12 @@ class Run:
     def _stages(self, resolved: ResolvedRun, budget: Budget) -> dict[str, Any]:
         request = resolved.request
         torch.manual_seed(request.seed)
-        if resolved.reset_source is None:
-            return self._reference_stages(resolved, budget)
+        if resolved.method.spec.reference_policy is not None:
+            self._stage("evaluate")  # a reference policy: nothing to train
+            evaluation = self.evaluate_checkpoint(self.record)
+            self.write_curve([])
+            self.write_evaluation(evaluation)
+            return self._summary(request, budget, evaluation, 0, 0.0, None)
         sim = self._simulator(request)
         try:
             task = load_task(request.task, request.task_options)
@@ -342,8 +340,15 @@ class Run:
             self._train(trainer, budget)
             batch.set_training_progress(None)  # evaluate on the plain simulator
             self._stage("evaluate")
-            evaluation = evaluate_run(
-                net, task, sim, request, budget, self.progress, self.record, self.config()
+            evaluation = evaluate_policy(
+                deterministic(net),
+                task,
+                sim,
+                request,
+                budget,
+                self.progress,
+                self.record,
+                self.config(),
             )
             self.write_evaluation(evaluation)
         finally:
@@ -351,23 +356,6 @@ class Run:
         last_row = trainer.curve[-1] if trainer.curve else None
         return self._summary(request, budget, evaluation, trainer.steps, trainer.wall_time(),
                              last_row)  # fmt: skip
-
-    def _reference_stages(self, resolved: ResolvedRun, budget: Budget) -> dict[str, Any]:
-        """A reference policy: nothing to train, the same evaluation as every method."""
-        request = resolved.request
-        sim = self._simulator(request)
-        try:
-            task = load_task(request.task, request.task_options)
-            self._stage("evaluate")
-            policy, _ = self.policy(task, sim)
-            evaluation = evaluate_policy(
-                policy, task, sim, request, budget, self.progress, self.record, self.config()
-            )
-            self.write_curve([])
-            self.write_evaluation(evaluation)
-        finally:
-            sim.close()
-        return self._summary(request, budget, evaluation, 0, 0.0, None)
 
     def _summary(self, request: RunRequest, budget: Budget, evaluation: dict[str, Any],
                  steps: int, seconds: float, last_row: dict | None) -> dict[str, Any]:  # fmt: skip
@@ -433,22 +421,6 @@ def deterministic(net: ActorCritic) -> Policy:
     return policy
 
 
-def evaluate_run(
-    net: ActorCritic,
-    task,
-    sim,
-    request: RunRequest,
-    budget: Budget,
-    progress: bool = False,
-    record: Path | None = None,
-    metadata: dict[str, Any] | None = None,
-) -> dict[str, Any]:
-    """Every applicable protocol on the task's evaluation set, with the net's deterministic
-    policy: a function of the weights and the evaluation set alone."""
-    return evaluate_policy(deterministic(net), task, sim, request, budget, progress, record,
-                           metadata)  # fmt: skip
-
-
 @torch.no_grad()
 def evaluate_policy(
     policy: Policy,
@@ -460,7 +432,9 @@ def evaluate_policy(
     record: Path | None = None,
     metadata: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Every applicable protocol on the task's evaluation set, with ``policy``."""
+    """Every applicable protocol on the task's evaluation set, with ``policy`` (for a trained
+    net, :func:`deterministic`: then a function of the weights and the evaluation set
+    alone, the run's seed playing no part)."""
     eval_set = build_eval_set(sim, task, request.object, budget, progress=progress)
     protocols = load_protocols(request.task)
     recorder = None

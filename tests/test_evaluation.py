@@ -23,7 +23,7 @@ from rxr_bench.protocols import EpisodePlan, EpisodeRecords, plan_starts, run_ep
 from rxr_bench.reference import reference_policy
 from rxr_bench.resets import episode_check
 from rxr_bench.resolve import RunRequest, resolve_run
-from rxr_bench.runner import Run, evaluate_run, load_protocols
+from rxr_bench.runner import Run, deterministic, evaluate_policy, load_protocols
 from rxr_bench.tree.store import TreeStore
 from rxr_bench_plugins.protocols.returns import Returns
 from rxr_bench_plugins.protocols.revolutions import Revolutions
@@ -111,8 +111,8 @@ def test_evaluation_depends_on_the_weights_alone(parts, monkeypatch) -> None:
     budget = get_budget("smoke")
     seed0 = RunRequest(method="fi", task="gait", object="cube", seed=0)
     seed5 = RunRequest(method="rxr", task="gait", object="cube", seed=5)
-    a = evaluate_run(net, task, sim, seed0, budget)
-    b = evaluate_run(net, task, sim, seed5, budget)
+    a = evaluate_policy(deterministic(net), task, sim, seed0, budget)
+    b = evaluate_policy(deterministic(net), task, sim, seed5, budget)
     assert a == b
     assert set(a["protocols"]) == {"returns", "revolutions"}
     revolutions = a["protocols"]["revolutions"]
@@ -120,7 +120,7 @@ def test_evaluation_depends_on_the_weights_alone(parts, monkeypatch) -> None:
     torch.manual_seed(4)
     other = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15,
                                PPOConfig())  # fmt: skip
-    assert evaluate_run(other, task, sim, seed0, budget) != a
+    assert evaluate_policy(deterministic(other), task, sim, seed0, budget) != a
 
 
 def test_run_episodes_stops_at_drops_and_runs_the_horizon(parts, monkeypatch) -> None:
