@@ -221,6 +221,8 @@ def cmd_tree(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from rxr_bench.build import build_simulator
+    from rxr_bench.envs import load_task
+    from rxr_bench.reset_stats import source_statistics
     from rxr_bench.tree.cache import grow_or_load, hold_shares
     from rxr_bench.tree.grrt import TreeParams
     from rxr_bench.tree.space import space_for_task
@@ -276,8 +278,17 @@ def cmd_tree(args: argparse.Namespace) -> int:
             # The same plain drop test for every tree, so a stricter growth check's effect
             # on how long states really hold shows.
             summary["hold_shares"] = hold_shares(sim, result.tree, sample=args.hold_sample)
-            summary["reset_states"] = reset_state_report(
-                sim, result, args.task, args.reset_nodes, args.hold_sample, progress, args.seed
+            # What the rxr_tree source hands out from this tree, with a fresh check of a
+            # sample: the source itself, on the tree just grown or loaded.
+            source = registry.get("reset_source", "rxr_tree").load_factory()(
+                sim, args.task, seed=args.seed, nodes=len(result.tree),
+                reset_nodes=args.reset_nodes, kmax=args.kmax, alpha=args.alpha,
+                tree_seed=args.seed, speed_limit=args.speed_limit or 0.0,
+                min_tips=args.min_tips, progress=progress, store=store,
+            )  # fmt: skip
+            assert source.result.key == result.key, "the source must read this very tree"
+            summary["reset_states"] = source_statistics(
+                sim, source, load_task(args.task), sample=args.hold_sample
             )
     finally:
         sim.close()
@@ -300,35 +311,6 @@ def cmd_tree(args: argparse.Namespace) -> int:
                 f"{resets['sampled']}: {resets['holds_episode']:.2f} hold"
             )
     return 0 if result.complete else 1
-
-
-def reset_state_report(sim, result, task_name: str, reset_nodes: int, sample: int,
-                       progress: bool, seed: int) -> dict[str, object]:  # fmt: skip
-    """What the ``rxr_tree`` source hands out from this tree: the task's path nodes, those
-    that hold a whole episode (the cached check), and the share of a sample of them that
-    hold when simulated afresh."""
-    from rxr_bench.envs import load_task
-    from rxr_bench.reset_stats import distinct
-    from rxr_bench.resets import episode_check
-    from rxr_bench.tree.holds import node_holds
-    from rxr_bench.tree.paths import extract
-
-    task = load_task(task_name)
-    check = episode_check(task, sim)
-    nodes = extract(result.tree, task_name, reset_nodes, seed=seed).nodes
-    kept = nodes[node_holds(sim, result.tree, result.key, nodes, check, progress=progress)]
-    rng = np.random.default_rng(0)
-    sampled = kept if len(kept) <= sample else rng.choice(kept, size=sample, replace=False)
-    fresh = check.run(sim, result.tree.states[sampled]) if len(sampled) else np.zeros(0)
-    return {
-        "path_nodes": len(nodes),
-        "reset_states": len(kept),
-        "distinct_states": distinct(result.tree.states[kept]),
-        "path_nodes_holding": len(kept) / max(len(nodes), 1),
-        "episode_seconds": check.seconds,
-        "sampled": len(sampled),
-        "holds_episode": float(fresh.mean()) if len(fresh) else 0.0,
-    }
 
 
 def cmd_resets(args: argparse.Namespace) -> int:

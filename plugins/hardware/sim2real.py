@@ -64,7 +64,7 @@ class SimulatedMonitor(TrialMonitor):
         if self.target.diverged or fallen(pos[2], self.start_z):
             self.fell = True
             return True
-        if int(np.count_nonzero(self.target.tip_contact())) >= HELD_TIPS:
+        if int(np.count_nonzero(self.target.tip_contact)) >= HELD_TIPS:
             self.rotation += float(twist_about_z(self.quat, quat))
         self.quat = quat
         return False
@@ -93,6 +93,9 @@ class SimulatedHand(HardwareTarget):
         self.sim: Simulator | None = None
         self.state: np.ndarray | None = None
         self.diverged = False
+        self.tip_contact = np.zeros(context.hand.n_fingers, dtype=bool)
+        """Which fingertips touch the object at the latest reading (the simulator's
+        contacts, whatever the touch sensors' threshold), for the monitor's count."""
 
     def describe(self) -> dict[str, object]:
         return {
@@ -133,12 +136,6 @@ class SimulatedHand(HardwareTarget):
             self.state = result.states[:, 0]
         return self._reading()
 
-    def tip_contact(self) -> np.ndarray:
-        """(5,) bool: which fingertips touch the simulated object (the simulator's contacts,
-        whatever the touch sensors' threshold)."""
-        assert self.sim is not None and self.state is not None
-        return self.sim.readout(self.state).tip_contact[0]
-
     def object_pose(self) -> tuple[np.ndarray, np.ndarray]:
         assert self.sim is not None and self.state is not None
         pos, quat = self.sim.object_pose(self.state)
@@ -147,6 +144,7 @@ class SimulatedHand(HardwareTarget):
     def _reading(self) -> HandReading:
         assert self.sim is not None and self.state is not None
         readout = self.sim.readout(self.state)
+        self.tip_contact = readout.tip_contact[0].copy()
         return HandReading(
             time=self.steps * self.hand.control_dt,
             q=readout.q[0].copy(),

@@ -16,6 +16,7 @@ from rxr_bench.tree.grrt import TreeParams
 from rxr_bench.tree.holds import node_holds
 from rxr_bench.tree.paths import PathSet, extract
 from rxr_bench.tree.space import space_for_task
+from rxr_bench.tree.store import TreeStore
 
 
 class TreeResets(ResetSource):
@@ -35,6 +36,7 @@ class TreeResets(ResetSource):
         min_tips: int = 2,
         episode_hold: bool = True,
         progress: bool = False,
+        store: TreeStore | None = None,
     ) -> None:
         super().__init__(sim, task, seed)
         self.params = TreeParams(
@@ -45,14 +47,14 @@ class TreeResets(ResetSource):
             speed_limit=speed_limit if speed_limit > 0 else None,
             min_tips=min_tips,
         )
-        self.result: TreeResult = grow_or_load(sim, self.params, nodes, progress=progress)
+        self.result: TreeResult = grow_or_load(sim, self.params, nodes, store, progress)
         tree = self.result.tree
         self.paths: PathSet = extract(tree, task, reset_nodes, seed=tree_seed)
         self.nodes = self.paths.nodes
         """The tree nodes the resets are drawn from."""
         if episode_hold:
             check = episode_check(load_task(task), sim)
-            holds = node_holds(sim, tree, self.result.key, self.nodes, check, progress=progress)
+            holds = node_holds(sim, tree, self.result.key, self.nodes, check, store, progress)
             if not holds.any():
                 raise RuntimeError(
                     f"no state on the selected paths of the {sim.geometry.name} tree holds "
