@@ -56,6 +56,10 @@ def torch_threads(count: int) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
+LR_RANGE = (1e-6, 1e-2)
+"""Bounds of the adaptive learning rate (rl_games' hand configurations)."""
+
+
 @dataclass(frozen=True)
 class PPOConfig:
     hidden: tuple[int, ...] = (256, 256)
@@ -72,6 +76,19 @@ class PPOConfig:
     init_std: float = 0.5
     """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step."""
     obs_clip: float = 5.0
+    actor_output_gain: float = 1.0
+    """Scale of the actor's last layer at initialisation (its bias starts at 0)."""
+    kl_target: float = 0.0
+    """Adaptive learning rate (rl_games' schedule): after each epoch the rate is divided by
+    1.5 when the mean approximate KL exceeded twice this, multiplied by 1.5 when it fell
+    below half of it, within LR_RANGE. 0 = a fixed rate."""
+    value_clip: float = 0.0
+    """Clip the value update to this distance from the collected value (0 = off)."""
+    reward_scale: float = 1.0
+    """Rewards are multiplied by this before GAE and the value loss (the critic learns
+    scaled returns; curves and evaluations report the task's own)."""
+    action_limit: float = 1.0
+    """Largest magnitude of the actor's mean action (a fraction of the action space)."""
 
 
 class RunningNorm(nn.Module):
@@ -120,14 +137,19 @@ class GaussianActor(nn.Module):
         self.norm = RunningNorm(obs, config.obs_clip)
         self.net = mlp(obs, config.hidden, actions)
         self.log_std = nn.Parameter(torch.full((actions,), math.log(config.init_std)))
+        self.limit = config.action_limit
+        last = self.net[-1]
+        with torch.no_grad():
+            last.weight.mul_(config.actor_output_gain)
+            last.bias.zero_()
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        loc = torch.tanh(self.net(self.norm(obs)))
+        loc = self.mean_action(obs)
         return loc, self.log_std.exp().expand_as(loc)
 
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic action: the squashed mean."""
-        return torch.tanh(self.net(self.norm(obs)))
+        return self.limit * torch.tanh(self.net(self.norm(obs)))
 
 
 class GaussianSampler(nn.Module):
@@ -236,7 +258,18 @@ class EpisodeTracker:
         return finished
 
 
+def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
+    """``batch`` with its rewards times ``config.reward_scale`` (a copy when scaled)."""
+    if config.reward_scale == 1.0:
+        return batch
+    batch = batch.clone()
+    batch.set(("next", "reward"), batch.get(("next", "reward")) * config.reward_scale)
+    return batch
+
+
 def value_targets(batch: TensorDictBase, net: ActorCritic, config: PPOConfig) -> TensorDictBase:
+    """GAE advantages and value targets of ``batch`` (rewards scaled as training scales them)."""
+    batch = scaled_rewards(batch, config)
     gae = GAE(gamma=config.gamma, lmbda=config.lmbda, value_network=net.value_module())
     with torch.no_grad():
         gae(batch)
@@ -283,6 +316,7 @@ class PPOTrainer:
             critic_coeff=config.critic_coeff,
             loss_critic_type="l2",
             normalize_advantage=True,
+            clip_value=config.value_clip or None,
         )
         self.loss.make_value_estimator(gamma=config.gamma, lmbda=config.lmbda)
         self.optimizer = torch.optim.Adam(self.loss.parameters(), lr=config.learning_rate)
@@ -358,14 +392,17 @@ class PPOTrainer:
             self._update(batch, buffer)
 
     def _update(self, batch: TensorDictBase, buffer: ReplayBuffer) -> None:
+        batch = scaled_rewards(batch, self.config)
         with torch.no_grad():
             self.loss.value_estimator(batch)  # advantages once per batch, as in CleanRL
         buffer.empty()
         buffer.extend(batch.reshape(-1))
         for _ in range(self.epochs):
+            kls = []
             for _ in range(max(1, self.frames_per_batch // self.minibatch)):
                 sample = buffer.sample()
                 losses = self.loss(sample)
+                kls.append(float(losses["kl_approx"]))
                 total = losses["loss_objective"] + losses["loss_critic"]
                 if "loss_entropy" in losses.keys():
                     total = total + losses["loss_entropy"]
@@ -373,10 +410,23 @@ class PPOTrainer:
                 total.backward()
                 nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.max_grad_norm)
                 self.optimizer.step()
+            self.adapt_learning_rate(float(np.mean(kls)))
         # Normalisation statistics change only between iterations, never under the log-probs
         # the batch was collected with.
         self.net.actor.norm.update(batch.get("observation"))
         self.net.critic.norm.update(batch.get("critic_observation"))
+
+    def adapt_learning_rate(self, kl: float) -> None:
+        """rl_games' adaptive schedule (see ``PPOConfig.kl_target``)."""
+        target = self.config.kl_target
+        if target <= 0:
+            return
+        low, high = LR_RANGE
+        for group in self.optimizer.param_groups:
+            if kl > 2.0 * target:
+                group["lr"] = max(group["lr"] / 1.5, low)
+            elif kl < 0.5 * target:
+                group["lr"] = min(group["lr"] * 1.5, high)
 
     def curve_row(self, finished: list[dict[str, float]]) -> CurveRow:
         def mean(key: str) -> float:

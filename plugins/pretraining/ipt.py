@@ -172,7 +172,7 @@ class ImitationPretraining(Pretrainer):
         bar = Progress(iterations * frames, "IPT critic rollouts", "step", enabled=context.progress)
         try:
             for batch in collector:
-                value_targets(batch, net, fixed)
+                batch = value_targets(batch, net, fixed)
                 observations.append(batch.get("critic_observation"))
                 targets.append(batch.get("value_target"))
                 bar.update(frames)

@@ -1,0 +1,93 @@
+"""Each reset source reaches training: the episodes PPO collects start where the source says,
+explored restarts see what the policy visited, and the gravity curriculum changes the physics
+the collector steps. Real MuJoCo, through the same collector training uses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rxr_bench.build import build_simulator
+from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.plugins import get_registry
+from rxr_bench.ppo import ActorCritic, PPOConfig
+from rxr_bench.torch_env import RxrTorchEnv
+
+COPIES = 4
+
+
+@pytest.fixture
+def sim():
+    simulator = build_simulator(get_registry(), "mujoco", "cube", options={"nthread": 1})
+    yield simulator
+    simulator.close()
+
+
+def _source(sim, name: str, **options):
+    factory = get_registry().get("reset_source", name).load_factory()
+    return factory(sim, "gait", seed=0, **options)
+
+
+def _collect(sim, source, steps: int) -> tuple[RxrTorchEnv, list[np.ndarray]]:
+    """Collect ``steps`` steps per copy with an untrained policy (its initial noise makes
+    episodes end); return the env and the start state of every episode begun."""
+    batch = EpisodeBatch(load_task("gait"), sim, COPIES, "down", source)
+    starts: list[np.ndarray] = []
+    reset = batch.reset
+
+    def recording_reset(index, rng, states=None, goals=None):
+        reset(index, rng, states, goals)
+        starts.extend(batch.states[index].copy())
+
+    batch.reset = recording_reset
+    env = RxrTorchEnv(batch, source, seed=0)
+    config = PPOConfig(init_std=1.0)  # wild actions: copies drop and restart within the test
+    net = ActorCritic.create(
+        batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints, config
+    )
+    collector = net.collector(env, COPIES * steps, COPIES * steps)
+    try:
+        for _ in collector:
+            pass
+    finally:
+        collector.shutdown()
+    return env, starts
+
+
+def _rows_of(rows: np.ndarray, states: list[np.ndarray]) -> np.ndarray:
+    return np.array([np.any(np.all(rows == s, axis=1)) for s in states])
+
+
+def test_rxr_tree_episodes_start_from_its_path_states(sim, tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path))
+    source = _source(sim, "rxr_tree", nodes=40, reset_nodes=20, kmax=8, episode_hold=False)
+    _, starts = _collect(sim, source, 60)
+    assert len(starts) > COPIES  # episodes ended and restarted during collection
+    assert _rows_of(source.states(), starts).all()
+    distinct = {s.tobytes() for s in starts}
+    assert len(distinct) >= 4  # drawn across the paths, not one state repeated
+    initial = sim.initial_state()
+    assert sum(np.array_equal(s, initial) for s in starts) < len(starts) / 2
+
+
+def test_explored_restarts_record_visited_states_and_restart_from_them(sim) -> None:
+    source = _source(sim, "er", capacity=10_000)
+    _, starts = _collect(sim, source, 60)
+    assert source.seen > 0 and source.size == min(source.seen, 10_000)
+    # what it recorded are states the copies passed through, not the initial grasp
+    initial = sim.initial_state()
+    recorded = source.states()
+    assert not np.all(recorded == initial, axis=1).all()
+    # restarts after the first episodes come from the recorded states
+    later = starts[COPIES:]
+    assert later and _rows_of(recorded, later).all()
+    assert any(not np.array_equal(s, initial) for s in later)
+
+
+def test_gravity_curriculum_sets_the_physics_the_collector_steps(sim) -> None:
+    source = _source(sim, "gc", anneal_steps=1000)
+    assert sim.params.gravity == pytest.approx(-9.81)
+    env, _ = _collect(sim, source, 50)  # 200 steps of 1000: a fifth of gravity
+    assert env.total_steps == 200
+    assert sim.params.gravity == pytest.approx(source.gravity(200))
+    assert sim.params.gravity == pytest.approx(-9.81 * 0.2)
