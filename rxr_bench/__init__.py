@@ -10,9 +10,12 @@ from rxr_bench.hookspecs import hookimpl
 
 __version__ = "0.1.0"
 
-SUITE_VERSION = "0.1"
+SUITE_VERSION = "0.2"
 """Version of the benchmark as a whole. Bumped whenever a shared definition changes what it
-computes; results from different suite versions never share a leaderboard cell."""
+computes; results from different suite versions never share a leaderboard cell.
+
+0.2: the shared trainer changed what every trained method computes: the actor starts from
+holding still (``PPOConfig.actor_output_gain``)."""
 
 __all__ = ["SUITE_VERSION", "__version__", "hookimpl"]
 

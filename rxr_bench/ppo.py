@@ -76,8 +76,13 @@ class PPOConfig:
     init_std: float = 0.5
     """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step."""
     obs_clip: float = 5.0
-    actor_output_gain: float = 1.0
-    """Scale of the actor's last layer at initialisation (its bias starts at 0)."""
+    actor_output_gain: float = 0.01
+    """Scale of the actor's last layer at initialisation (its bias starts at 0), so the
+    untrained mean action is ~0: training starts from holding still, the one policy that
+    keeps every evaluation state (CleanRL's 0.01). With PyTorch's default initialisation
+    the untrained mean moved every setpoint by ~0.1 rad per step, and the policy first had
+    to unlearn drifting the grasp apart: rxr, cube, small budget, seed 0: evaluation return
+    -28.6 and drop rate 0.78 with the default, -8.4 and 0.44 with 0.01."""
     kl_target: float = 0.0
     """Adaptive learning rate (rl_games' schedule): after each epoch the rate is divided by
     1.5 when the mean approximate KL exceeded twice this, multiplied by 1.5 when it fell
@@ -87,6 +92,9 @@ class PPOConfig:
     reward_scale: float = 1.0
     """Rewards are multiplied by this before GAE and the value loss (the critic learns
     scaled returns; curves and evaluations report the task's own)."""
+    action_penalty: float = 0.0
+    """Training-only shaping: each step's reward less this times the mean squared action
+    (the action clipped to the action space); evaluations score the task's reward."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space)."""
 
@@ -259,11 +267,16 @@ class EpisodeTracker:
 
 
 def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
-    """``batch`` with its rewards times ``config.reward_scale`` (a copy when scaled)."""
-    if config.reward_scale == 1.0:
+    """``batch`` with the rewards training optimises: the task's, less the action penalty,
+    times the reward scale (a copy when they differ)."""
+    if config.reward_scale == 1.0 and config.action_penalty == 0.0:
         return batch
     batch = batch.clone()
-    batch.set(("next", "reward"), batch.get(("next", "reward")) * config.reward_scale)
+    reward = batch.get(("next", "reward"))
+    if config.action_penalty:
+        action = batch.get("action").clamp(-1.0, 1.0)
+        reward = reward - config.action_penalty * (action**2).mean(-1, keepdim=True)
+    batch.set(("next", "reward"), reward * config.reward_scale)
     return batch
 
 

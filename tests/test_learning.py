@@ -18,7 +18,7 @@ from rxr_bench.budgets import get_budget, override
 from rxr_bench.envs import EpisodeBatch, build_parts
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
+from rxr_bench.ppo import ActorCritic, GaussianActor, PPOConfig, PPOTrainer
 from rxr_bench.pretraining import PretrainContext
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.runner import Run
@@ -82,7 +82,7 @@ def test_every_method_completes_the_smoke_budget_on_mujoco(
     assert (run.directory / "tree.json").exists() == uses_tree
     if method.endswith("ipt"):
         figures = json.loads((run.directory / "pretraining.json").read_text())
-        assert figures["bc_mse_after"] < figures["bc_mse_before"]
+        assert figures["bc_heldout_after"] <= figures["bc_heldout_before"]
         assert Path(figures["tree_path"]).exists()
 
 
@@ -120,9 +120,9 @@ def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(shared_cache: Path, tmp_
 
 
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
-    """After cloning, the actor's MSE on its own pairs is far below the untrained actor's
-    (and its floor, 0 with one label per state); after critic pre-training, the value loss
-    on held-out imitation rollouts is far lower."""
+    """On the tree's pairs, cloning never leaves the actor worse on held-out demonstrations
+    than it started; after critic pre-training, the value loss on held-out imitation
+    rollouts is far lower."""
     budget = override(get_budget("smoke"), ["critic_steps=6144", "bc_epochs=200"])
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     try:
@@ -137,13 +137,45 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
         sim.close()
     assert figures["pairs"] >= 10
     # One label per state (ipt v2): no tree node with several children is an observation
-    # with several labels, so nothing is irreducible; cloning must remove most of the error.
+    # with several labels.
     assert figures["pairs"] == figures["distinct_observations"]
-    floor = figures["bc_mse_floor"]
-    assert floor < 0.01, figures
-    assert figures["bc_mse_before"] > floor + 0.1, figures
-    assert figures["bc_mse_after"] - floor < 0.2 * (figures["bc_mse_before"] - floor), figures
+    assert figures["bc_mse_floor"] < 0.01, figures
+    assert figures["bc_heldout_after"] <= figures["bc_heldout_before"], figures
+    assert 0 <= figures["bc_epoch_kept"] <= 200
     assert figures["critic_loss_after"] < 0.5 * figures["critic_loss_before"], figures
+
+
+def _pairs(seed: int, predictable: bool) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    observations = rng.normal(size=(600, 35)).astype(np.float32)
+    if predictable:
+        labels = np.tanh(observations[:, :15] * 0.8 - observations[:, 15:30] * 0.5)
+    else:
+        labels = np.clip(rng.normal(scale=0.8, size=(600, 15)), -1, 1)
+    return observations, labels.astype(np.float32)
+
+
+def test_cloning_learns_what_generalises_and_stops_before_memorising_noise() -> None:
+    """Behaviour cloning's early stopping (ipt v3): labels that are a function of the
+    observation are learned (held-out error falls by 80 %); labels that are noise are not
+    memorised (the kept epoch's held-out error is no worse than the untrained actor's, which
+    200 epochs of cloning would make worse)."""
+    from rxr_bench_plugins.pretraining.ipt import clone, fit, squared_error
+
+    config = PPOConfig()
+    learned = clone(GaussianActor(35, 15, config), *_pairs(0, True), epochs=60, seed=0)
+    assert learned["bc_heldout_after"] < 0.2 * learned["bc_heldout_before"], learned
+    noise = clone(GaussianActor(35, 15, config), *_pairs(1, False), epochs=60, seed=0)
+    assert noise["bc_heldout_after"] <= noise["bc_heldout_before"], noise
+    assert noise["bc_mse_before"] - noise["bc_mse_after"] < 0.1, noise  # not memorised
+    # without the early stop, cloning the noise makes held-out states worse
+    actor = GaussianActor(35, 15, config)
+    observations, labels = map(torch.from_numpy, _pairs(1, False))
+    actor.norm.update(observations[120:])
+    before = squared_error(actor.mean_action, observations[:120], labels[:120])
+    fit(actor.mean_action, actor.net.parameters(), observations[120:], labels[120:],
+        epochs=60, batch=256, learning_rate=1e-3, seed=0)  # fmt: skip
+    assert squared_error(actor.mean_action, observations[:120], labels[:120]) > before
 
 
 def test_the_ipt_beta_option_scales_the_labels(shared_cache: Path) -> None:

@@ -7,16 +7,25 @@
    action space, where ``x_{k+1}`` is its successor on the first path through it in the
    task's order (for gait: the most-rotated path), so every state is one demonstration with
    one label.
-2. Behaviour cloning: the actor's mean action regresses the labels (MSE), ``bc_epochs``
-   epochs of Adam.
+2. Behaviour cloning: the actor's mean action regresses the labels (MSE), up to
+   ``bc_epochs`` epochs of Adam on four fifths of the demonstrations; the actor kept is the
+   one of the epoch with the lowest error on the fifth held out (epoch 0: the untrained
+   actor), so cloning goes only as far as it generalises to states it did not see.
 3. Critic pre-training: rollouts of the imitation policy (``critic_steps`` environment steps,
    paper: 2M) train the critic on lambda = 1 returns (bootstrapped only where a batch cuts an
    episode), so PPO does not start from a random critic that would wash the imitation policy
    out.
 
-It reports the actor's MSE on its own training pairs before and after cloning, beside its
-floor (the lowest MSE any policy can reach on the pairs), and the critic's value loss on a
-held-out batch of imitation rollouts before and after.
+It reports the actor's MSE on its training pairs and on the held-out pairs before and after
+cloning, the epoch kept, the floor (the lowest MSE any policy can reach on the pairs), and
+the critic's value loss on a held-out batch of imitation rollouts before and after.
+
+Version 3: early stopping on held-out demonstrations. Measured on the cube's small-budget
+tree (662 pairs, labels saturated on 46 % of joints), cloning every pair for 200 epochs
+brought the training MSE from 0.61 to 0.40 and the held-out MSE to 0.72, above the 0.61 of
+predicting zero: the labels of one state do not predict another's, cloning memorised noise,
+and PPO started from a policy moving every joint at about 0.1 rad per step (rxr_ipt -40.3
+against rxr's -28.6 on the evaluation set; PPO's hold-still start makes the gap wider).
 
 Version 2: one label per state. Version 1 labelled every edge of every path, and a G-RRT
 tree is bushy where it grows (the node nearest the samples collects many children, each a
@@ -27,6 +36,7 @@ cloning, and cloning could only learn their mean.
 
 from __future__ import annotations
 
+import copy
 import itertools
 import math
 from collections.abc import Callable, Iterable
@@ -36,7 +46,13 @@ from typing import Any
 import numpy as np
 import torch
 
-from rxr_bench.ppo import LEARNING_THREADS, PPOConfig, torch_threads, value_targets
+from rxr_bench.ppo import (
+    LEARNING_THREADS,
+    GaussianActor,
+    PPOConfig,
+    torch_threads,
+    value_targets,
+)
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
 from rxr_bench.task import ACTION_SCALE
@@ -104,13 +120,15 @@ def fit(
     batch: int,
     learning_rate: float,
     seed: int,
+    after_epoch: Callable[[int], None] | None = None,
 ) -> None:
     """Mean-squared regression of ``predict(inputs)`` on ``targets``: Adam over shuffled
-    minibatches, on LEARNING_THREADS torch threads (behaviour cloning and the critic alike)."""
+    minibatches, on LEARNING_THREADS torch threads (behaviour cloning and the critic alike);
+    ``after_epoch(e)`` is called after epoch e (1-based)."""
     optimizer = torch.optim.Adam(parameters, lr=learning_rate)
     generator = torch.Generator().manual_seed(seed)
     with torch_threads(LEARNING_THREADS):
-        for _ in range(epochs):
+        for epoch in range(1, epochs + 1):
             order = torch.randperm(len(inputs), generator=generator)
             for start in range(0, len(inputs), batch):
                 index = order[start : start + batch]
@@ -118,6 +136,54 @@ def fit(
                 optimizer.zero_grad()
                 loss.backward()
                 optimizer.step()
+            if after_epoch is not None:
+                after_epoch(epoch)
+
+
+HELD_OUT = 5
+"""One demonstration in HELD_OUT is held out to choose the cloning epoch."""
+
+
+def clone(
+    actor: GaussianActor,
+    observations: np.ndarray,
+    labels: np.ndarray,
+    *,
+    epochs: int,
+    seed: int,
+) -> dict[str, float]:
+    """Behaviour cloning with early stopping: fit the actor's mean action to the labels of
+    all but every HELD_OUT-th demonstration (in a seeded order), keep the weights of the
+    epoch with the lowest held-out MSE (0: the actor as given). Returns the figures."""
+    order = np.random.default_rng(seed).permutation(len(observations))
+    held = order[: max(1, len(order) // HELD_OUT)]
+    train = order[len(held) :] if len(order) > len(held) else held
+    obs, target = torch.from_numpy(observations), torch.from_numpy(labels)
+    actor.norm.update(obs[train])
+    train_obs, train_target = obs[train], target[train]
+    held_obs, held_target = obs[held], target[held]
+    best = {"error": squared_error(actor.mean_action, held_obs, held_target), "epoch": 0}
+    first = {"train": squared_error(actor.mean_action, train_obs, train_target), **best}
+    weights = copy.deepcopy(actor.net.state_dict())
+
+    def keep_best(epoch: int) -> None:
+        error = squared_error(actor.mean_action, held_obs, held_target)
+        if error < best["error"]:
+            best.update(error=error, epoch=epoch)
+            weights.update(copy.deepcopy(actor.net.state_dict()))
+
+    fit(actor.mean_action, actor.net.parameters(), train_obs, train_target, epochs=epochs,
+        batch=BC_BATCH, learning_rate=BC_LEARNING_RATE, seed=seed,
+        after_epoch=keep_best)  # fmt: skip
+    actor.net.load_state_dict(weights)
+    return {
+        "bc_mse_before": first["train"],
+        "bc_mse_after": squared_error(actor.mean_action, train_obs, train_target),
+        "bc_heldout_before": first["error"],
+        "bc_heldout_after": best["error"],
+        "bc_epoch_kept": best["epoch"],
+        "bc_heldout_pairs": len(held),
+    }
 
 
 def label_spread(observations: np.ndarray, labels: np.ndarray) -> float:
@@ -137,21 +203,13 @@ class ImitationPretraining(Pretrainer):
 
     def run(self, context: PretrainContext) -> dict[str, Any]:
         observations, labels, source = demonstrations(context, self.beta)
-        actor = context.net.actor
-        obs = torch.from_numpy(observations)
-        target = torch.from_numpy(labels)
-        actor.norm.update(obs)
-        before = squared_error(actor.mean_action, obs, target)
-        fit(actor.mean_action, actor.net.parameters(), obs, target,
-            epochs=context.budget.bc_epochs, batch=BC_BATCH, learning_rate=BC_LEARNING_RATE,
-            seed=context.seed)  # fmt: skip
-        after = squared_error(actor.mean_action, obs, target)
+        cloning = clone(context.net.actor, observations, labels,
+                        epochs=context.budget.bc_epochs, seed=context.seed)  # fmt: skip
         critic = self._pretrain_critic(context)
         return {
-            "pairs": len(obs),
+            "pairs": len(observations),
             "distinct_observations": len({o.tobytes() for o in observations}),
-            "bc_mse_before": before,
-            "bc_mse_after": after,
+            **cloning,
             "bc_mse_floor": label_spread(observations, labels),
             **critic,
             **source,

@@ -1,0 +1,83 @@
+"""Learning happens: a short PPO run turns the cube, where the untrained policy and holding
+still do not. Real MuJoCo, the real trainer; about two minutes on 2 cores.
+
+The short run trains from the fixed initial grasp (``fi``: no tree to grow) and is judged from
+the ten placed start grasps of the revolutions protocol (the initial grasp with each trial's
+placement error), deterministically, over 10 s. What it learns at this length is an in-grasp
+twist: the rotation about +z, the reward's main term, measured against the untrained actor
+(which starts as holding still: its last layer starts near zero) and against ``hold``. It
+fails if collection, the loss or the reset source stops working (a broken one gives no
+rotation, or drops)."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import torch
+
+from rxr_bench.build import build_simulator
+from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.plugins import get_registry
+from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
+from rxr_bench.torch_env import RxrTorchEnv
+
+TRAIN_STEPS = 40_960
+COPIES, ROLLOUT = 16, 128
+EVAL_STEPS = 100
+SEED = 0
+
+
+def _rotation(policy, task, sim) -> tuple[np.ndarray, np.ndarray]:
+    """Rotation about z (rad) before any drop, and whether each trial dropped."""
+    states = np.stack([sim.placed_grasp(i) for i in range(10)])
+    batch = EpisodeBatch(task, sim, len(states))
+    batch.reset(np.arange(len(states)), np.random.default_rng(0), states)
+    alive = np.ones(len(states), dtype=bool)
+    rotation = np.zeros(len(states))
+    for _ in range(EVAL_STEPS):
+        _, info = batch.step(policy(batch.observe()))
+        alive &= ~info["dropped"]
+        rotation[alive] = info["rotation_z"][alive]
+    return rotation, ~alive
+
+
+def _mean_action(net: ActorCritic):
+    @torch.no_grad()
+    def policy(observations: np.ndarray) -> np.ndarray:
+        return net.actor.mean_action(torch.from_numpy(observations)).numpy()
+
+    return policy
+
+
+def test_a_short_run_learns_to_turn_the_cube(tmp_path) -> None:
+    torch.manual_seed(SEED)
+    sim = build_simulator(get_registry(), "mujoco", "cube", options={"nthread": 2})
+    try:
+        task = load_task("gait")
+        source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=SEED)
+        batch = EpisodeBatch(task, sim, COPIES, "down", source)
+        env = RxrTorchEnv(batch, source, seed=SEED)
+        config = PPOConfig()
+        net = ActorCritic.create(
+            batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints, config
+        )
+        untrained = copy.deepcopy(net)
+        trainer = PPOTrainer(env, net, config, TRAIN_STEPS, ROLLOUT, 4, 1024, SEED,
+                             tmp_path / "checkpoint.pt")  # fmt: skip
+        trainer.train()
+        trained, dropped = _rotation(_mean_action(net), task, sim)
+        before, _ = _rotation(_mean_action(untrained), task, sim)
+        held, _ = _rotation(lambda o: np.zeros((len(o), sim.hand.n_joints)), task, sim)
+    finally:
+        sim.close()
+    # training's own returns rose: the last fifth of episodes against the first fifth
+    returns = [row["mean_return"] for row in trainer.curve if np.isfinite(row["mean_return"])]
+    fifth = max(1, len(returns) // 5)
+    assert np.mean(returns[-fifth:]) > np.mean(returns[:fifth]) + 5.0, returns
+    # the untrained actor and holding still turn the cube by creep alone (measured: at most
+    # 0.11 rad over seeds 0 and 1); the trained one turns it from every placed grasp, on
+    # average by 1.2 rad (seed 1: 0.63 to 1.61)
+    assert abs(before).max() < 0.2 and abs(held).max() < 0.2, (before, held)
+    assert not dropped.any(), trained
+    assert trained.min() > 0.4 and trained.mean() > 0.6, trained
