@@ -1,0 +1,72 @@
+"""The trainer's options each do what PPOConfig says (the A/B knobs of the learning work)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.ppo import (
+    LR_RANGE,
+    ActorCritic,
+    GaussianActor,
+    PPOConfig,
+    PPOTrainer,
+    scaled_rewards,
+)
+from rxr_bench.torch_env import RxrTorchEnv
+
+
+def test_the_untrained_actor_holds_still_and_the_gain_is_what_does_it() -> None:
+    obs = torch.randn(256, 35) * 3
+    quiet = GaussianActor(35, 15, PPOConfig())
+    quiet.norm.update(obs)
+    assert quiet.mean_action(obs).abs().max() < 0.05
+    loud = GaussianActor(35, 15, PPOConfig(actor_output_gain=1.0))
+    loud.norm.update(obs)
+    assert loud.mean_action(obs).abs().mean() > 0.1
+
+
+def test_the_mean_action_limit_bounds_the_mean_not_the_space() -> None:
+    actor = GaussianActor(35, 15, PPOConfig(actor_output_gain=100.0, action_limit=0.4))
+    mean = actor.mean_action(torch.randn(64, 35))
+    assert mean.abs().max() <= 0.4 + 1e-6 and mean.abs().max() > 0.39
+
+
+def test_rewards_are_shaped_and_scaled_on_a_copy() -> None:
+    batch = TensorDict(
+        {
+            "action": torch.full((2, 3, 15), 2.0),
+            "next": TensorDict({"reward": torch.ones(2, 3, 1)}, batch_size=[2, 3]),
+        },
+        batch_size=[2, 3],
+    )
+    assert scaled_rewards(batch, PPOConfig()) is batch
+    shaped = scaled_rewards(batch, PPOConfig(action_penalty=0.1, reward_scale=0.5))
+    # the action is clipped to the space (2 -> 1): (1 - 0.1 * 1) * 0.5
+    assert torch.allclose(shaped.get(("next", "reward")), torch.full((2, 3, 1), 0.45))
+    assert torch.equal(batch.get(("next", "reward")), torch.ones(2, 3, 1))
+
+
+def test_the_adaptive_learning_rate_follows_the_kl(tmp_path) -> None:
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
+    try:
+        batch = EpisodeBatch(task, sim, 2)
+        env = RxrTorchEnv(batch, None)
+        config = PPOConfig(kl_target=0.01, learning_rate=1e-3)
+        net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
+        trainer = PPOTrainer(env, net, config, 64, 32, 1, 64, 0, tmp_path / "c.pt")
+        lr = lambda: trainer.optimizer.param_groups[0]["lr"]  # noqa: E731
+        trainer.adapt_learning_rate(0.05)  # above twice the target: slower
+        assert lr() == pytest.approx(1e-3 / 1.5)
+        trainer.adapt_learning_rate(0.01)  # within [target/2, 2 target]: unchanged
+        assert lr() == pytest.approx(1e-3 / 1.5)
+        for _ in range(40):
+            trainer.adapt_learning_rate(0.001)  # below half: faster, up to the bound
+        assert lr() == pytest.approx(LR_RANGE[1])
+        fixed = PPOTrainer(env, net, PPOConfig(), 64, 32, 1, 64, 0, tmp_path / "d.pt")
+        fixed.adapt_learning_rate(1.0)
+        assert fixed.optimizer.param_groups[0]["lr"] == PPOConfig().learning_rate
+    finally:
+        sim.close()
