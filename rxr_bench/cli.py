@@ -96,7 +96,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.resume:
         from rxr_bench.runner import Run
 
-        if args.method or args.task or args.object or args.out or args.set or args.task_option:
+        if (
+            args.method or args.task or args.object or args.out or args.set or args.task_option
+            or args.ppo
+        ):  # fmt: skip
             raise UsageError("--resume takes the run's own configuration; give nothing else")
         run = Run(
             Path(args.resume),
@@ -113,6 +116,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.seed < 0:
             raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
         from rxr_bench.envs import parse_task_options
+        from rxr_bench.ppo_config import ppo_overrides
 
         request = RunRequest(
             method=args.method,
@@ -121,6 +125,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             simulator=args.simulator,
             seed=args.seed,
             task_options=parse_task_options(args.task, args.task_option),
+            ppo=ppo_overrides(args.ppo),
         )
         resolved = resolve_run(get_registry(), request)
         budget = override(get_budget(args.budget), args.set)
@@ -403,6 +408,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KEY=VALUE",
         help="override one budget field, repeatable (e.g. train_steps=20000)",
+    )
+    run.add_argument(
+        "--ppo",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override one PPO hyper-parameter, repeatable (e.g. learning_rate=1e-3; the "
+        "fields and their reasons: rxr_bench/ppo_config.py); kept out of the default's "
+        "leaderboard column",
     )
     run.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     run.add_argument(

@@ -156,6 +156,8 @@ def _frame(runs: list[RunRecord], categories: dict[str, str]) -> pd.DataFrame:
         method_versions = " / ".join(
             run.component_version(k) for k in ("method", "reset_source", "pretraining")
         )
+        if request.get("ppo"):  # trained with --ppo overrides: never the default's column
+            method_versions += f" ppo {json.dumps(request['ppo'], sort_keys=True)}"
         common = {
             "run": run.directory,
             "task": request["task"],
@@ -244,8 +246,9 @@ def _refuse_mixed(group: pd.DataFrame, columns: tuple[str, ...], where: str) -> 
                 for value in sorted(values)
             )
             label = column.replace("_", " ")
+            plural = label if label.endswith("s") else f"{label}s"
             raise UsageError(
-                f"refusing to mix {label}s in {where}: {examples}; select runs of one "
+                f"refusing to mix {plural} in {where}: {examples}; select runs of one "
                 f"(e.g. --budget NAME or fewer RUNS)"
             )
 

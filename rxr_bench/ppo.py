@@ -5,8 +5,9 @@ The actor sees the policy observation, the critic the privileged one (the task's
 replay buffer; this module provides the networks, observation normalisation, the training
 loop, checkpoints and the learning curve.
 
-Hyper-parameters and their reasons are in :class:`PPOConfig` (one place; every task uses
-them, as the paper trains all its tasks with one asymmetric-critic PPO).
+Hyper-parameters and their reasons are in :class:`~rxr_bench.ppo_config.PPOConfig` (one
+place; every task uses them, as the paper trains all its tasks with one asymmetric-critic
+PPO).
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from rxr_bench.atomic import write_bytes
+from rxr_bench.ppo_config import LR_RANGE, PPOConfig
 from rxr_bench.torch_env import RxrTorchEnv
 
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines would drown progress
@@ -54,49 +56,6 @@ def torch_threads(count: int) -> Iterator[None]:
         yield
     finally:
         torch.set_num_threads(before)
-
-
-LR_RANGE = (1e-6, 1e-2)
-"""Bounds of the adaptive learning rate (rl_games' hand configurations)."""
-
-
-@dataclass(frozen=True)
-class PPOConfig:
-    hidden: tuple[int, ...] = (256, 256)
-    """Two hidden layers of 256: the usual size for 15-joint hands (OpenAI, HORA use more)."""
-    learning_rate: float = 3e-4
-    gamma: float = 0.99
-    """An effective horizon of ~100 steps (10 s at 10 Hz), half of a 20-s gait episode."""
-    lmbda: float = 0.95
-    clip_epsilon: float = 0.2
-    entropy_coeff: float = 0.0
-    """No entropy bonus: the state-independent log std is learned and starts at INIT_STD."""
-    critic_coeff: float = 0.5
-    max_grad_norm: float = 1.0
-    init_std: float = 0.5
-    """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step."""
-    obs_clip: float = 5.0
-    actor_output_gain: float = 0.01
-    """Scale of the actor's last layer at initialisation (its bias starts at 0), so the
-    untrained mean action is ~0: training starts from holding still, the one policy that
-    keeps every evaluation state (CleanRL's 0.01). With PyTorch's default initialisation
-    the untrained mean moved every setpoint by ~0.1 rad per step, and the policy first had
-    to unlearn drifting the grasp apart: rxr, cube, small budget, seed 0: evaluation return
-    -28.6 and drop rate 0.78 with the default, -8.4 and 0.44 with 0.01."""
-    kl_target: float = 0.0
-    """Adaptive learning rate (rl_games' schedule): after each epoch the rate is divided by
-    1.5 when the mean approximate KL exceeded twice this, multiplied by 1.5 when it fell
-    below half of it, within LR_RANGE. 0 = a fixed rate."""
-    value_clip: float = 0.0
-    """Clip the value update to this distance from the collected value (0 = off)."""
-    reward_scale: float = 1.0
-    """Rewards are multiplied by this before GAE and the value loss (the critic learns
-    scaled returns; curves and evaluations report the task's own)."""
-    action_penalty: float = 0.0
-    """Training-only shaping: each step's reward less this times the mean squared action
-    (the action clipped to the action space); evaluations score the task's reward."""
-    action_limit: float = 1.0
-    """Largest magnitude of the actor's mean action (a fraction of the action space)."""
 
 
 class RunningNorm(nn.Module):

@@ -21,6 +21,8 @@ class RunRequest:
     seed: int = 0
     task_options: dict[str, Any] = field(default_factory=dict)
     """Task options given on the command line (``--task-option``), typed."""
+    ppo: dict[str, Any] = field(default_factory=dict)
+    """PPO hyper-parameters that differ from the defaults (``--ppo``), typed."""
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,7 @@ class ResolvedRun:
                 "simulator": self.request.simulator,
                 "seed": self.request.seed,
                 "task_options": dict(self.request.task_options),
+                "ppo": dict(self.request.ppo),
             },
             "components": {
                 key: {

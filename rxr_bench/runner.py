@@ -43,7 +43,8 @@ from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.errors import RxrBenchError, UsageError
 from rxr_bench.evalset import build_eval_set
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
+from rxr_bench.ppo import ActorCritic, PPOTrainer
+from rxr_bench.ppo_config import ppo_config
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
 from rxr_bench.protocols import Protocol, evaluate_protocols
@@ -166,7 +167,7 @@ class Run:
             "rxr_bench_version": __version__,
             "git_commit": git_commit(),
             "components": resolved.as_dict()["components"],
-            "ppo": asdict(PPOConfig()),
+            "ppo": asdict(ppo_config(resolved.request.ppo)),
             "python": platform.python_version(),
             "torch": torch.__version__,
             "machine": platform.machine(),
@@ -221,7 +222,7 @@ class Run:
             batch.observation_space.shape[0],
             batch.critic_size,
             sim.hand.n_joints,
-            PPOConfig(**{**config["ppo"], "hidden": tuple(config["ppo"]["hidden"])}),
+            ppo_config(config["ppo"]),
         )
         net.load_state_dict(state["net"])
         return net
@@ -302,7 +303,7 @@ class Run:
                 )
             batch = EpisodeBatch(task, sim, budget.num_envs, "down", source, request.seed)
             env = RxrTorchEnv(batch, source, seed=request.seed, schedule_steps=budget.train_steps)
-            config = PPOConfig()
+            config = ppo_config(self.config()["ppo"])
             net = ActorCritic.create(
                 batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints, config
             )

@@ -25,6 +25,7 @@ def plant_run(
     status: str = "complete",
     eval_digest: str = "e0",
     commit: str = "abcdef1234567890",
+    ppo: dict | None = None,
 ) -> Path:
     """A run directory as the runner writes it, with a planted evaluation."""
     directory = root / f"{method}-{obj}-{budget}-s{seed}"
@@ -36,7 +37,7 @@ def plant_run(
     }  # fmt: skip
     config = {
         "request": {"method": method, "task": "gait", "object": obj, "simulator": "mujoco",
-                    "seed": seed},
+                    "seed": seed, **({"ppo": ppo} if ppo else {})},
         "budget": {"name": budget, "version": budget_version},
         "suite_version": suite,
         "git_commit": commit,

@@ -120,6 +120,7 @@ def test_csv_html_and_json_formats(tmp_path: Path, capsys: pytest.CaptureFixture
         ({"budget_version": "2"}, "refusing to mix budget versions"),
         ({"suite": "0.2"}, "refusing to mix suite versions"),
         ({"eval_digest": "other"}, "refusing to mix eval sets"),
+        ({"ppo": {"gamma": 0.9}}, "refusing to mix method versions in one column"),
     ],
 )
 def test_mixing_is_refused(

@@ -268,6 +268,38 @@ def test_run_usage_errors_exit_2(cli: CliRunner, tmp_path: Path) -> None:
     (tmp_path / "taken" / "file").write_text("x")
     taken = cli(*base, "--out", str(tmp_path / "taken"))
     assert taken.returncode == 2 and "already exists" in taken.stderr
+    for pair, message in [
+        ("lr=1e-3", "unknown PPO field 'lr'; valid: hidden, learning_rate"),
+        ("learning_rate", "--ppo 'learning_rate' must be KEY=VALUE"),
+        ("gamma=1.5", "PPO field 'gamma' must be finite, above 0 and at most 1"),
+        ("init_std=x", "PPO field 'init_std' expects float, got 'x'"),
+        ("hidden=256,0", "PPO field 'hidden' expects comma-separated positive widths"),
+    ]:
+        bad_ppo = cli(*base, "--ppo", pair)
+        assert bad_ppo.returncode == 2 and message in bad_ppo.stderr, bad_ppo.stderr
+        assert len(bad_ppo.stderr.strip().splitlines()) == 1
+    resume_with_ppo = cli("run", "--resume", str(tmp_path / "taken"), "--ppo", "gamma=0.9")
+    assert resume_with_ppo.returncode == 2 and "give nothing else" in resume_with_ppo.stderr
+
+
+def test_ppo_overrides_are_recorded_and_used(tmp_path: Path) -> None:
+    """``--ppo`` reaches the trainer (the checkpoint's actor has the asked-for widths and
+    std), and both the request and the configuration record it."""
+    from rxr_bench.ppo_config import ppo_overrides
+
+    overrides = ppo_overrides(["hidden=64,32", "init_std=0.3", "gamma=0.99"])
+    assert overrides == {"hidden": (64, 32), "init_std": 0.3}  # gamma is the default
+    request = RunRequest(method="fi", task="gait", object="cube", ppo=overrides)
+    budget = override(get_budget("smoke"), ["train_steps=512"])
+    run = Run.create(resolve_run(get_registry(), request), budget, tmp_path / "r",
+                     progress=False, log=False)  # fmt: skip
+    run.execute()
+    config = json.loads((run.directory / "config.json").read_text())
+    assert config["request"]["ppo"] == {"hidden": [64, 32], "init_std": 0.3}
+    assert config["ppo"]["hidden"] == [64, 32] and config["ppo"]["init_std"] == 0.3
+    state = torch.load(run.directory / "checkpoint.pt", weights_only=True)["net"]["actor"]
+    assert state["net.0.weight"].shape[0] == 64 and state["net.2.weight"].shape[0] == 32
+    assert torch.allclose(state["log_std"].exp(), torch.tensor(0.3), atol=0.02)
 
 
 def test_budget_overrides_are_recorded_as_custom() -> None:

@@ -1,0 +1,106 @@
+"""PPO's hyper-parameters, in one place with their reasons, and ``--ppo`` overrides.
+
+Torch-free, so the command line checks overrides before loading torch. A run records the
+configuration it trained with (``config.json``: ``ppo``); one trained with overrides records
+them in its request too, and a leaderboard keeps it out of the default's column.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Any
+
+from rxr_bench.errors import UsageError
+
+LR_RANGE = (1e-6, 1e-2)
+"""Bounds of the adaptive learning rate (rl_games' hand configurations)."""
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    hidden: tuple[int, ...] = (256, 256)
+    """Two hidden layers of 256: the usual size for 15-joint hands (OpenAI, HORA use more)."""
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    """An effective horizon of ~100 steps (10 s at 10 Hz), half of a 20-s gait episode."""
+    lmbda: float = 0.95
+    clip_epsilon: float = 0.2
+    entropy_coeff: float = 0.0
+    """No entropy bonus: the state-independent log std is learned and starts at INIT_STD."""
+    critic_coeff: float = 0.5
+    max_grad_norm: float = 1.0
+    init_std: float = 0.5
+    """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step."""
+    obs_clip: float = 5.0
+    actor_output_gain: float = 0.01
+    """Scale of the actor's last layer at initialisation (its bias starts at 0), so the
+    untrained mean action is ~0: training starts from holding still, the one policy that
+    keeps every evaluation state (CleanRL's 0.01). With PyTorch's default initialisation
+    the untrained mean moved every setpoint by ~0.1 rad per step, and the policy first had
+    to unlearn drifting the grasp apart: rxr, cube, small budget, seed 0: evaluation return
+    -28.6 and drop rate 0.78 with the default, -8.4 and 0.44 with 0.01."""
+    kl_target: float = 0.0
+    """Adaptive learning rate (rl_games' schedule): after each epoch the rate is divided by
+    1.5 when the mean approximate KL exceeded twice this, multiplied by 1.5 when it fell
+    below half of it, within LR_RANGE. 0 = a fixed rate."""
+    value_clip: float = 0.0
+    """Clip the value update to this distance from the collected value (0 = off)."""
+    reward_scale: float = 1.0
+    """Rewards are multiplied by this before GAE and the value loss (the critic learns
+    scaled returns; curves and evaluations report the task's own)."""
+    action_penalty: float = 0.0
+    """Training-only shaping: each step's reward less this times the mean squared action
+    (the action clipped to the action space); evaluations score the task's reward."""
+    action_limit: float = 1.0
+    """Largest magnitude of the actor's mean action (a fraction of the action space)."""
+
+
+def ppo_overrides(pairs: list[str]) -> dict[str, Any]:
+    """``KEY=VALUE`` pairs as typed PPOConfig fields that differ from the defaults
+    (``hidden`` as comma-separated widths, e.g. ``hidden=512,256,128``)."""
+    defaults = PPOConfig()
+    kinds = {f.name: type(getattr(defaults, f.name)) for f in fields(PPOConfig)}
+    changes: dict[str, Any] = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep:
+            raise UsageError(f"--ppo {pair!r} must be KEY=VALUE")
+        if key not in kinds:
+            raise UsageError(f"unknown PPO field {key!r}; valid: {', '.join(kinds)}")
+        try:
+            if key == "hidden":
+                value: Any = tuple(int(width) for width in text.split(","))
+                if not value or min(value) < 1:
+                    raise ValueError(text)
+            else:
+                value = kinds[key](text)
+        except ValueError:
+            kind = "comma-separated positive widths" if key == "hidden" else kinds[key].__name__
+            raise UsageError(f"PPO field {key!r} expects {kind}, got {text!r}") from None
+        if key != "hidden" and not _in_range(key, value):
+            low = "above 0" if key in POSITIVE else "at least 0"
+            high = " and at most 1" if key in FRACTIONS else ""
+            raise UsageError(f"PPO field {key!r} must be finite, {low}{high}; got {text!r}")
+        if value != getattr(defaults, key):
+            changes[key] = value
+    return changes
+
+
+POSITIVE = {"learning_rate", "gamma", "lmbda", "init_std", "obs_clip", "reward_scale",
+            "action_limit", "actor_output_gain", "clip_epsilon", "max_grad_norm"}  # fmt: skip
+FRACTIONS = {"gamma", "lmbda", "action_limit"}
+
+
+def _in_range(key: str, value: float) -> bool:
+    if not math.isfinite(value) or value < 0 or (key in POSITIVE and value == 0):
+        return False
+    return not (key in FRACTIONS and value > 1)
+
+
+def ppo_config(overrides: dict[str, Any] | None = None) -> PPOConfig:
+    """The defaults with ``overrides`` (as recorded: ``hidden`` may be a list)."""
+    values = dict(overrides or {})
+    if "hidden" in values:
+        values["hidden"] = tuple(values["hidden"])
+    return PPOConfig(**values)
