@@ -15,6 +15,12 @@ evaluation 6 s. With the trees and their checks cached a run takes about 7 minut
 seeds finished in about an hour on 2 cores: 53 min for those 24 runs, two at a time with one
 simulator thread each (trees already cached).
 
+``medium`` (version 1) is sized for at most 2 hours per run on 2 cores from an empty cache,
+from the rates above: the 10,000-node tree ~8 min, the check of its 6,000 path nodes ~8.5
+min, 4M PPO steps ~70-95 min, the rest a few minutes. Its evaluation set is ``small``'s (the
+same evaluation tree size and episodes give the same states), so the two budgets' figures
+describe the same states, in separate tables.
+
 Version history: 2 (all budgets) added the evaluation set (``eval_tree_nodes``,
 ``eval_episodes`` episodes from its paths instead of repeats of the initial grasp). 3
 (``small``): a 4,000-node tree with 2,400 path nodes for resets and imitation (was 1,500 and
@@ -88,6 +94,12 @@ BUDGETS: dict[str, Budget] = {
         train_steps=250_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
         bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=1000, seeds=3,
         gc_anneal_steps=200_000, sgs_pool=256,
+    ),
+    "medium": Budget(
+        name="medium", version="1", tree_nodes=10_000, reset_nodes=6000, kmax=16,
+        train_steps=4_000_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
+        bc_epochs=200, critic_steps=100_000, eval_episodes=32, eval_tree_nodes=1000, seeds=3,
+        gc_anneal_steps=2_000_000, sgs_pool=1024,
     ),
     "paper": Budget(
         name="paper", version="2", tree_nodes=100_000, reset_nodes=20_000, kmax=16,

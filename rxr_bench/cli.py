@@ -400,7 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--object", help="object name: sphere, cube, ..., U")
     run.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
     run.add_argument(
-        "--budget", default="small", help="budget: smoke, mini, small (default), paper"
+        "--budget", default="small", help="budget: smoke, mini, small (default), medium, paper"
     )
     run.add_argument(
         "--set",
