@@ -23,7 +23,8 @@ class PPOConfig:
     """Two hidden layers of 256: the usual size for 15-joint hands (OpenAI, HORA use more)."""
     learning_rate: float = 3e-4
     gamma: float = 0.99
-    """An effective horizon of ~100 steps (10 s at 10 Hz), half of a 20-s gait episode."""
+    """An effective horizon of ~100 steps (10 s at 10 Hz), half of a 20-s gait episode
+    (0.995 dropped 94 % of evaluation episodes, row G)."""
     lmbda: float = 0.95
     clip_epsilon: float = 0.2
     entropy_coeff: float = 0.0
@@ -31,7 +32,9 @@ class PPOConfig:
     critic_coeff: float = 0.5
     max_grad_norm: float = 1.0
     init_std: float = 0.5
-    """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step."""
+    """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step. It
+    barely moves in a small-budget run (0.49 after 250k steps). 0.2 gave better training
+    returns but a worse evaluation (row C)."""
     obs_clip: float = 5.0
     actor_output_gain: float = 0.01
     """Scale of the actor's last layer at initialisation (its bias starts at 0), so the
@@ -39,21 +42,25 @@ class PPOConfig:
     keeps every evaluation state (CleanRL's 0.01). With PyTorch's default initialisation
     the untrained mean moved every setpoint by ~0.1 rad per step, and the policy first had
     to unlearn drifting the grasp apart: rxr, cube, small budget, seed 0: evaluation return
-    -28.6 and drop rate 0.78 with the default, -8.4 and 0.44 with 0.01."""
+    -22.5 and drop rate 0.91 with the default, -8.4 and 0.44 with 0.01 (docs/learning.md)."""
     kl_target: float = 0.0
     """Adaptive learning rate (rl_games' schedule): after each epoch the rate is divided by
     1.5 when the mean approximate KL exceeded twice this, multiplied by 1.5 when it fell
-    below half of it, within LR_RANGE. 0 = a fixed rate."""
+    below half of it, within LR_RANGE. 0 = a fixed rate. Off: with 0.016 (and lr 1e-3, or
+    with value clipping) no better than without (docs/learning.md, rows E and H)."""
     value_clip: float = 0.0
     """Clip the value update to this distance from the collected value (0 = off)."""
     reward_scale: float = 1.0
     """Rewards are multiplied by this before GAE and the value loss (the critic learns
-    scaled returns; curves and evaluations report the task's own)."""
+    scaled returns; curves and evaluations report the task's own). 1: 0.1 dropped 88 % of
+    evaluation episodes against 44 % (row F)."""
     action_penalty: float = 0.0
     """Training-only shaping: each step's reward less this times the mean squared action
-    (the action clipped to the action space); evaluations score the task's reward."""
+    (the action clipped to the action space); evaluations score the task's reward. Not
+    measured yet."""
     action_limit: float = 1.0
-    """Largest magnitude of the actor's mean action (a fraction of the action space)."""
+    """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
+    0.4 (the real hand's 0.6 rad/s) was worse (row D)."""
 
 
 def ppo_overrides(pairs: list[str]) -> dict[str, Any]:
