@@ -369,12 +369,14 @@ class PPOTrainer:
             self.loss.value_estimator(batch)  # advantages once per batch, as in CleanRL
         buffer.empty()
         buffer.extend(batch.reshape(-1))
+        adaptive = self.config.kl_target > 0
         for _ in range(self.epochs):
             kls = []
             for _ in range(max(1, self.frames_per_batch // self.minibatch)):
                 sample = buffer.sample()
                 losses = self.loss(sample)
-                kls.append(float(losses["kl_approx"]))
+                if adaptive:
+                    kls.append(float(losses["kl_approx"]))
                 total = losses["loss_objective"] + losses["loss_critic"]
                 if "loss_entropy" in losses.keys():
                     total = total + losses["loss_entropy"]
@@ -382,7 +384,8 @@ class PPOTrainer:
                 total.backward()
                 nn.utils.clip_grad_norm_(self.loss.parameters(), self.config.max_grad_norm)
                 self.optimizer.step()
-            self.adapt_learning_rate(float(np.mean(kls)))
+            if adaptive:
+                self.adapt_learning_rate(float(np.mean(kls)))
         # Normalisation statistics change only between iterations, never under the log-probs
         # the batch was collected with.
         self.net.actor.norm.update(batch.get("observation"))

@@ -63,6 +63,17 @@ class PPOConfig:
     0.4 (the real hand's 0.6 rad/s) was worse (row D)."""
 
 
+POSITIVE = {"learning_rate", "gamma", "lmbda", "init_std", "obs_clip", "reward_scale",
+            "action_limit", "actor_output_gain", "clip_epsilon", "max_grad_norm"}  # fmt: skip
+FRACTIONS = {"gamma", "lmbda", "action_limit"}
+
+
+def _in_range(key: str, value: float) -> bool:
+    if not math.isfinite(value) or value < 0 or (key in POSITIVE and value == 0):
+        return False
+    return not (key in FRACTIONS and value > 1)
+
+
 def ppo_overrides(pairs: list[str]) -> dict[str, Any]:
     """``KEY=VALUE`` pairs as typed PPOConfig fields that differ from the defaults
     (``hidden`` as comma-separated widths, e.g. ``hidden=512,256,128``)."""
@@ -92,17 +103,6 @@ def ppo_overrides(pairs: list[str]) -> dict[str, Any]:
         if value != getattr(defaults, key):
             changes[key] = value
     return changes
-
-
-POSITIVE = {"learning_rate", "gamma", "lmbda", "init_std", "obs_clip", "reward_scale",
-            "action_limit", "actor_output_gain", "clip_epsilon", "max_grad_norm"}  # fmt: skip
-FRACTIONS = {"gamma", "lmbda", "action_limit"}
-
-
-def _in_range(key: str, value: float) -> bool:
-    if not math.isfinite(value) or value < 0 or (key in POSITIVE and value == 0):
-        return False
-    return not (key in FRACTIONS and value > 1)
 
 
 def ppo_config(overrides: dict[str, Any] | None = None) -> PPOConfig:

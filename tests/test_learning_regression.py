@@ -20,6 +20,8 @@ from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer
+from rxr_bench.protocols import EpisodePlan, run_episodes
+from rxr_bench.runner import deterministic
 from rxr_bench.torch_env import RxrTorchEnv
 
 TRAIN_STEPS = 40_960
@@ -29,25 +31,11 @@ SEED = 0
 
 
 def _rotation(policy, task, sim) -> tuple[np.ndarray, np.ndarray]:
-    """Rotation about z (rad) before any drop, and whether each trial dropped."""
-    states = np.stack([sim.placed_grasp(i) for i in range(10)])
-    batch = EpisodeBatch(task, sim, len(states))
-    batch.reset(np.arange(len(states)), np.random.default_rng(0), states)
-    alive = np.ones(len(states), dtype=bool)
-    rotation = np.zeros(len(states))
-    for _ in range(EVAL_STEPS):
-        _, info = batch.step(policy(batch.observe()))
-        alive &= ~info["dropped"]
-        rotation[alive] = info["rotation_z"][alive]
-    return rotation, ~alive
-
-
-def _mean_action(net: ActorCritic):
-    @torch.no_grad()
-    def policy(observations: np.ndarray) -> np.ndarray:
-        return net.actor.mean_action(torch.from_numpy(observations)).numpy()
-
-    return policy
+    """Rotation about z (rad) before any drop, and whether each trial dropped, over
+    EVAL_STEPS from the ten placed start grasps (the evaluation's own episode runner)."""
+    plan = EpisodePlan(starts=10, horizon=EVAL_STEPS, from_grasp=True)
+    records = run_episodes(policy, task, sim, None, plan)  # placed grasps: no evaluation set
+    return records.rotation_z, records.dropped
 
 
 def test_a_short_run_learns_to_turn_the_cube(tmp_path) -> None:
@@ -66,8 +54,8 @@ def test_a_short_run_learns_to_turn_the_cube(tmp_path) -> None:
         trainer = PPOTrainer(env, net, config, TRAIN_STEPS, ROLLOUT, 4, 1024, SEED,
                              tmp_path / "checkpoint.pt")  # fmt: skip
         trainer.train()
-        trained, dropped = _rotation(_mean_action(net), task, sim)
-        before, _ = _rotation(_mean_action(untrained), task, sim)
+        trained, dropped = _rotation(deterministic(net), task, sim)
+        before, _ = _rotation(deterministic(untrained), task, sim)
         held, _ = _rotation(lambda o: np.zeros((len(o), sim.hand.n_joints)), task, sim)
     finally:
         sim.close()

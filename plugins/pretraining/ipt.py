@@ -25,7 +25,7 @@ tree (662 pairs, labels saturated on 46 % of joints), cloning every pair for 200
 brought the training MSE from 0.61 to 0.40 and the held-out MSE to 0.72, above the 0.61 of
 predicting zero: the labels of one state do not predict another's, cloning memorised noise,
 and PPO started from a policy moving every joint at about 0.1 rad per step (rxr_ipt -40.3
-against rxr's -28.6 on the evaluation set; PPO's hold-still start makes the gap wider).
+against rxr's -22.5 on the evaluation set, both with PyTorch's default initialisation).
 
 Version 2: one label per state. Version 1 labelled every edge of every path, and a G-RRT
 tree is bushy where it grows (the node nearest the samples collects many children, each a
@@ -162,8 +162,9 @@ def clone(
     actor.norm.update(obs[train])
     train_obs, train_target = obs[train], target[train]
     held_obs, held_target = obs[held], target[held]
-    best = {"error": squared_error(actor.mean_action, held_obs, held_target), "epoch": 0}
-    first = {"train": squared_error(actor.mean_action, train_obs, train_target), **best}
+    train_before = squared_error(actor.mean_action, train_obs, train_target)
+    held_before = squared_error(actor.mean_action, held_obs, held_target)
+    best = {"error": held_before, "epoch": 0}
     weights = copy.deepcopy(actor.net.state_dict())
 
     def keep_best(epoch: int) -> None:
@@ -177,9 +178,9 @@ def clone(
         after_epoch=keep_best)  # fmt: skip
     actor.net.load_state_dict(weights)
     return {
-        "bc_mse_before": first["train"],
+        "bc_mse_before": train_before,
         "bc_mse_after": squared_error(actor.mean_action, train_obs, train_target),
-        "bc_heldout_before": first["error"],
+        "bc_heldout_before": held_before,
         "bc_heldout_after": best["error"],
         "bc_epoch_kept": best["epoch"],
         "bc_heldout_pairs": len(held),
