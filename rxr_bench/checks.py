@@ -76,19 +76,47 @@ def noisy_actions(sim: Simulator, batch: int, periods: int, sigma: float, seed: 
     return base[:, None] + rng.normal(0.0, sigma, size=(batch, periods, sim.hand.n_joints))
 
 
+def _first_diverged(states: np.ndarray) -> dict[int, int]:
+    """{copy: first period whose state is not finite} over (B, T, S) states."""
+    bad = ~np.all(np.isfinite(states), axis=-1)
+    return {int(i): int(bad[i].argmax()) for i in np.flatnonzero(bad.any(axis=1))}
+
+
 def determinism(sim: Simulator, batch: int = 4, periods: int = 4, seed: int = 0) -> dict[str, Any]:
-    """Same inputs twice must give identical states; restoring mid-way must not change them."""
+    """Same inputs twice must give identical states; restoring mid-way must not change them.
+
+    A copy that diverges (its state goes non-finite) under this noisy control is reported as
+    divergence, with the copy and period, not as non-determinism: the comparisons cover the
+    copies that stayed finite in every run, and ``diverged`` lists the others. Divergence
+    here means the object's model is unstable under modest noise (the built-in objects never
+    do; a third-party object's model can)."""
     states = np.repeat(sim.initial_state()[None], batch, axis=0)
     actions = noisy_actions(sim, batch, periods, 0.15, seed)
     first = sim.step(states, actions).states
     second = sim.step(states, actions).states
     half = periods // 2
-    middle = sim.step(states, actions[:, :half]).states[:, -1]
-    resumed = sim.step(middle, actions[:, half:]).states
+    middle = first[:, half - 1]
+    finite_middle = np.all(np.isfinite(middle), axis=-1)
+    resumed = np.full_like(first[:, half:], np.nan)
+    if finite_middle.any():
+        resumed[finite_middle] = sim.step(
+            middle[finite_middle], actions[finite_middle, half:]
+        ).states
+    diverged: dict[int, int] = {}
+    for run, offset in ((first, 0), (second, 0), (resumed, half)):
+        for copy, period in _first_diverged(run).items():
+            diverged[copy] = min(diverged.get(copy, periods), period + offset)
+    ok = np.array([i not in diverged for i in range(batch)])
+    dt = sim.hand.control_dt
     return {
-        "repeat_identical": bool(np.array_equal(first, second, equal_nan=True)),
-        "restore_identical": bool(np.array_equal(resumed, first[:, half:], equal_nan=True)),
-        "restore_max_abs_diff": float(np.nanmax(np.abs(resumed - first[:, half:]))),
+        "repeat_identical": bool(np.array_equal(first[ok], second[ok])),
+        "restore_identical": bool(np.array_equal(resumed[ok], first[ok, half:])),
+        "restore_max_abs_diff": float(np.max(np.abs(resumed[ok] - first[ok, half:]), initial=0.0)),
+        "compared_copies": int(ok.sum()),
+        "diverged": [
+            {"copy": c, "period": p, "time_s": round((p + 1) * dt, 3)}
+            for c, p in sorted(diverged.items())
+        ],
     }
 
 
@@ -157,6 +185,7 @@ def run_sim_checks(sim: Simulator) -> SimCheckReport:
         "mass_and_inertia": max(mass_error, inertia_error) <= INERTIA_TOLERANCE,
         "grasp_holds": grasp["held"],
         "deterministic": repeat["repeat_identical"] and repeat["restore_identical"],
+        "no_divergence": not repeat["diverged"],
         "noisy_control": noise["diverged"] == 0 and not noise["warnings"],
     }
     return report

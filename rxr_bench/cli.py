@@ -207,7 +207,18 @@ def cmd_check_sim(args: argparse.Namespace) -> int:
             f"(drop below {grasp['drop_height']:.4f}), tips in contact "
             f"{grasp['tips_in_contact_start']} -> {grasp['tips_in_contact_end']}"
         )
-        print(f"  determinism                 {figures['determinism']}")
+        repeat = figures["determinism"]
+        print(
+            f"  determinism                 repeat identical {repeat['repeat_identical']}, "
+            f"restore identical {repeat['restore_identical']} (max diff "
+            f"{repeat['restore_max_abs_diff']:.1e}) over {repeat['compared_copies']} copies"
+        )
+        for event in repeat["diverged"]:
+            print(
+                f"  DIVERGED                    copy {event['copy']} at period {event['period']} "
+                f"({event['time_s']} s) of the check's noisy control (0.15 rad): the object's "
+                "model is unstable under it"
+            )
         print(f"  noisy control               {figures['noisy_control']}")
         print(f"  physics steps/s             {figures['physics_steps_per_s']:.0f}")
         for name, ok in report.passed.items():

@@ -19,7 +19,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from rxr_bench.build import build_simulator, parse_options
-from rxr_bench.errors import UsageError
+from rxr_bench.errors import PolicyError, UsageError
 from rxr_bench.numeric import finite
 from rxr_bench.plugins import get_registry
 from rxr_bench.simulator import PhysicsParams, Readout, Simulator
@@ -159,6 +159,24 @@ class EpisodeBatch:
             getattr(self.readout, name)[index] = getattr(readout, name)
         self.episodes.assign(index, EpisodeVars.start(readout, goals, self.speed_target))
 
+    def state_dict(self) -> dict[str, Any]:
+        """Everything the next step depends on: the copies' states, their readouts, their
+        episodes' bookkeeping and the transfer curriculum's draws (numpy arrays and plain
+        values; :meth:`load_state_dict` restores it exactly)."""
+        return {
+            "states": self.states.copy(),
+            "readout": {k: v.copy() for k, v in vars(self.readout).items()},
+            "episodes": {k: v.copy() for k, v in vars(self.episodes).items()},
+            "transfer": None if self.transfer is None else self.transfer.state_dict(),
+        }
+
+    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+        self.states = np.array(state["states"], dtype=float)
+        self.readout = Readout(**{k: np.array(v) for k, v in state["readout"].items()})
+        self.episodes = EpisodeVars(**{k: np.array(v) for k, v in state["episodes"].items()})
+        if self.transfer is not None and state.get("transfer") is not None:
+            self.transfer.load_state_dict(state["transfer"])
+
     def observe(self) -> np.ndarray:
         obs = self.task.policy_observation(self.readout, self.episodes.goal)
         return finite(obs).astype(np.float32)
@@ -174,7 +192,15 @@ class EpisodeBatch:
                 f"actions must have shape ({self.n}, {self.n_joints}) for "
                 f"{self.action_space} (one row per copy); got {actions.shape}"
             )
-        if not np.all(np.isfinite(actions)) or np.abs(actions).max() > 1.0 + 1e-6:
+        finite_rows = np.all(np.isfinite(actions), axis=1)
+        if not finite_rows.all():
+            copies = np.flatnonzero(~finite_rows)
+            raise PolicyError(
+                f"the policy produced non-finite actions (NaN or inf) for copy "
+                f"{', '.join(map(str, copies[:5]))}{' ...' if len(copies) > 5 else ''} "
+                f"of {self.n}: a policy bug or diverged weights, not a benchmark result"
+            )
+        if np.abs(actions).max() > 1.0 + 1e-6:
             raise UsageError(f"actions must lie in the action space {self.action_space}")
         return actions.astype(float)
 

@@ -22,6 +22,15 @@ class UnknownComponentError(UsageError, KeyError):
         return str(self.args[0])
 
 
+class PolicyError(RxrBenchError):
+    """A policy produced actions no environment can take (NaN or infinite): whatever ran it
+    (an evaluation, a training step) failed; not a usage error."""
+
+
+class DivergenceError(RxrBenchError):
+    """A simulation diverged (non-finite state) where the caller required it not to."""
+
+
 class PluginError(RxrBenchError):
     """A plugin is broken: bad spec, failed import, raised in a hook, or a name clash."""
 

@@ -35,6 +35,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from rxr_bench.atomic import write_bytes
+from rxr_bench.checkpoints import read_checkpoint
 from rxr_bench.ppo_config import LR_RANGE, PPOConfig
 from rxr_bench.torch_env import RxrTorchEnv
 
@@ -248,6 +249,30 @@ def value_targets(batch: TensorDictBase, net: ActorCritic, config: PPOConfig) ->
     return batch
 
 
+def to_tensors(value: Any) -> Any:
+    """``value`` with its numpy arrays as tensors (the same dtype and bits), so a checkpoint
+    loads with ``weights_only=True``; :func:`to_arrays` undoes it."""
+    if isinstance(value, np.ndarray):
+        return {"__array__": torch.from_numpy(np.ascontiguousarray(value))}
+    if isinstance(value, dict):
+        return {k: to_tensors(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_tensors(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def to_arrays(value: Any) -> Any:
+    if isinstance(value, dict):
+        if set(value) == {"__array__"}:
+            return value["__array__"].numpy()
+        return {k: to_arrays(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [to_arrays(v) for v in value]
+    return value
+
+
 def atomic_torch_save(obj: Any, path: Path) -> None:
     buffer = io.BytesIO()
     torch.save(obj, buffer)
@@ -296,6 +321,7 @@ class PPOTrainer:
         self.started: float | None = None
         self.wall_offset = 0.0
         self.curve: list[CurveRow] = []
+        self.tracker = EpisodeTracker(env.batch.n)
 
     # -- checkpoints ---------------------------------------------------------------------
     def save(self) -> None:
@@ -307,19 +333,32 @@ class PPOTrainer:
                 "wall_time": self.wall_time(),
                 "curve": self.curve,
                 "config": asdict(self.config),
+                # Everything else the next iteration depends on, so that a resumed run is
+                # the uninterrupted one, number for number:
+                "torch_rng": torch.get_rng_state(),
+                "env": to_tensors(self.env.state_dict()),
+                "tracker": to_tensors(
+                    {"returns": self.tracker.returns, "lengths": self.tracker.lengths}
+                ),
             },
             self.checkpoint,
         )
 
     def load(self) -> None:
-        state = torch.load(self.checkpoint, weights_only=True)
+        """Continue from the checkpoint exactly (a damaged one is a
+        :class:`~rxr_bench.checkpoints.CheckpointError`)."""
+        state = read_checkpoint(self.checkpoint, resume=True)
         self.net.load_state_dict(state["net"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.steps = int(state["steps"])
         self.wall_offset = float(state["wall_time"])
         self.started = None
         self.curve = list(state["curve"])
-        self.env.set_total_steps(self.steps)
+        torch.set_rng_state(state["torch_rng"])
+        # A step-0 checkpoint precedes the collector's first reset, which must still happen.
+        self.env.load_state_dict(to_arrays(state["env"]), continue_episodes=self.steps > 0)
+        tracker = to_arrays(state["tracker"])
+        self.tracker.returns, self.tracker.lengths = tracker["returns"], tracker["lengths"]
 
     def wall_time(self) -> float:
         """Seconds spent training (set-up and pre-training excluded)."""
@@ -333,17 +372,23 @@ class PPOTrainer:
         if remaining <= 0:
             return
         self.started = time.time()  # the curve's wall time counts training, not set-up
-        torch.manual_seed(self.seed + self.steps)
+        # Fresh, training seeds torch; resumed, it goes on with the checkpoint's stream (as
+        # load left it), set after the collector's construction, which draws from it.
+        resumed_rng = torch.get_rng_state() if self.steps > 0 else None
+        if resumed_rng is None:
+            torch.manual_seed(self.seed)
         iterations = math.ceil(remaining / self.frames_per_batch)
         collector = self.net.collector(
             self.env, self.frames_per_batch, iterations * self.frames_per_batch
         )
+        if resumed_rng is not None:
+            torch.set_rng_state(resumed_rng)
         buffer = ReplayBuffer(
             storage=LazyTensorStorage(self.frames_per_batch),
             sampler=SamplerWithoutReplacement(),
             batch_size=self.minibatch,
         )
-        tracker = EpisodeTracker(self.env.batch.n)
+        tracker = self.tracker
         try:
             for batch in collector:
                 self.update(batch, buffer)

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -44,6 +45,15 @@ class ResetSource(ABC):
     def gravity(self, env_steps: int) -> float | None:
         """Gravity (z, m/s²) to train with after ``env_steps`` steps; None = leave it."""
         return None
+
+    def state_dict(self) -> dict[str, Any]:
+        """What training changed in the source (numpy arrays and plain values), saved with
+        each checkpoint so a resumed run continues exactly; empty for a source that
+        training does not change (the default)."""
+        return {}
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:  # noqa: B027 - optional hook
+        """Restore :meth:`state_dict`."""
 
     def states(self) -> np.ndarray:
         """The source's whole reset set, where it has a finite one (for statistics)."""

@@ -39,6 +39,7 @@ from rxr_bench import SUITE_VERSION, __version__
 from rxr_bench.atomic import write_text
 from rxr_bench.budgets import Budget
 from rxr_bench.build import build_simulator
+from rxr_bench.checkpoints import read_checkpoint
 from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.errors import RxrBenchError, UsageError
 from rxr_bench.evalset import build_eval_set
@@ -211,7 +212,7 @@ class Run:
         """The run's latest checkpoint (loaded with weights_only)."""
         if not self.checkpoint.exists():
             raise UsageError(f"{self.directory} has no checkpoint.pt to evaluate")
-        return torch.load(self.checkpoint, weights_only=True)
+        return read_checkpoint(self.checkpoint)
 
     def load_net(self, task, sim, state: dict[str, Any] | None = None) -> ActorCritic:
         """The actor-critic of the checkpoint ``state`` (default: the latest one)."""

@@ -10,6 +10,8 @@ It also connects the reset source to training: visited states go to
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -46,7 +48,30 @@ class RxrTorchEnv(EnvBase):
         )
         self.action_spec = Bounded(-1.0, 1.0, shape=(n, batch.n_joints), dtype=torch.float32)
         self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32)
+        self._continue = False
+        """Set by :meth:`load_state_dict`: the next full reset continues the restored episodes."""
         self._apply_schedules()
+
+    def state_dict(self) -> dict[str, Any]:
+        """The environment's whole training state (episodes, random streams, step count,
+        the reset source's), numpy arrays and plain values."""
+        return {
+            "batch": self.batch.state_dict(),
+            "rng": self.rng.bit_generator.state,
+            "total_steps": self.total_steps,
+            "reset_source": {} if self.reset_source is None else self.reset_source.state_dict(),
+        }
+
+    def load_state_dict(self, state: dict[str, Any], continue_episodes: bool = True) -> None:
+        """Restore :meth:`state_dict`. With ``continue_episodes`` the next full reset (a new
+        collector's) hands back the restored episodes instead of starting new ones, so
+        training goes on exactly where the state was taken."""
+        self.batch.load_state_dict(state["batch"])
+        self.rng.bit_generator.state = state["rng"]
+        if self.reset_source is not None:
+            self.reset_source.load_state_dict(state["reset_source"])
+        self.set_total_steps(int(state["total_steps"]))
+        self._continue = continue_episodes
 
     def _apply_schedules(self) -> None:
         """Gravity (the gravity curriculum) and training progress (the transfer curriculum)
@@ -81,6 +106,9 @@ class RxrTorchEnv(EnvBase):
         if tensordict is not None and "_reset" in tensordict.keys():
             mask = tensordict.get("_reset").reshape(n).numpy()
         index = np.arange(n) if mask is None else np.flatnonzero(mask)
+        if self._continue and mask is None:
+            index = index[:0]  # the restored episodes go on
+        self._continue = False
         self.batch.reset(index, self.rng)
         done = torch.zeros(n, 1, dtype=torch.bool)
         return TensorDict(

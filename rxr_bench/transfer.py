@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -142,6 +143,22 @@ class TransferCurriculum:
         task is as configured)."""
         self.steps = 0
         self.friction = 1.0
+
+    def state_dict(self) -> dict[str, Any]:
+        """The curriculum's draws so far (its stages follow from the training progress)."""
+        return {
+            "rng": self.rng.bit_generator.state,
+            "offsets": self.offsets.copy(),
+            "steps": self.steps,
+            "friction": self.friction,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        self.rng.bit_generator.state = state["rng"]
+        self.offsets = np.array(state["offsets"], dtype=float)
+        self.steps = int(state["steps"])
+        self.friction = float(state["friction"])
+        self._apply_model()
 
     def set_progress(self, progress: float | None) -> None:
         self.training = progress is not None

@@ -15,6 +15,37 @@ from rxr_bench.registry import PluginOrigin
 
 PACKAGES = Path(__file__).parent / "packages"
 SCRIPTS = Path(sys.executable).parent
+ROOT = Path(__file__).resolve().parent.parent
+TOOL_OUTPUTS = ("__pycache__", ".pytest_cache", ".ruff_cache", ".benchmarks", ".venv", ".egg-info")
+"""What the tools themselves write (bytecode, caches, the venv): not the suite's doing."""
+
+
+def working_tree_changes() -> set[str] | None:
+    """``git status`` of the checkout, ignored files included, less the tools' outputs
+    (None outside a git checkout)."""
+    try:
+        out = subprocess.run(
+            ["git", "-C", str(ROOT), "status", "--porcelain", "--ignored=matching"],
+            capture_output=True, text=True, check=True,
+        ).stdout  # fmt: skip
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return {
+        line for line in out.splitlines()
+        if not any(part in line for part in TOOL_OUTPUTS)
+    }  # fmt: skip
+
+
+@pytest.fixture(scope="session", autouse=True)
+def no_files_in_the_working_tree() -> object:
+    """Tests and the runs they start write only under temporary folders: anything new in
+    the checkout (a MUJOCO_LOG.TXT, a runs/ folder, a regenerated table) fails the suite."""
+    before = working_tree_changes()
+    yield
+    after = working_tree_changes()
+    if before is not None and after is not None:
+        new = sorted(after - before)
+        assert not new, f"the test suite wrote into the working tree: {new}"
 
 
 def pip_install_target(package: Path, target: Path) -> Path:

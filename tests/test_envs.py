@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 
 import rxr_bench  # noqa: F401 - registers the ids
 from rxr_bench.envs import OFFICIAL_OBJECTS, OFFICIAL_TASKS, BatchedTaskEnv, TaskEnv, env_id
-from rxr_bench.errors import UsageError
+from rxr_bench.errors import PolicyError, UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.task import DROP_PENALTY
 
@@ -57,6 +57,38 @@ def test_bad_actions_name_the_action_space() -> None:
         env.step(np.zeros(14))
     with pytest.raises(UsageError, match="must lie in the action space Box"):
         env.step(np.full(15, 2.0))
+    env.close()
+
+
+def test_non_finite_actions_are_a_policy_failure_not_a_usage_error() -> None:
+    env = BatchedTaskEnv(3, "gait", "cube")
+    env.reset(seed=0)
+    actions = np.zeros((3, 15))
+    actions[1, 4] = np.nan
+    with pytest.raises(PolicyError, match=r"non-finite actions .* for copy 1 of 3") as raised:
+        env.step(actions)
+    assert not isinstance(raised.value, UsageError) and raised.value.exit_code == 1
+    env.close()
+
+
+def amplify_actuators(env: TaskEnv | BatchedTaskEnv, scale: float) -> None:
+    """Make the hand's position servos ``scale`` times stiffer: unstable at 100."""
+    model = env.simulator.model
+    model.actuator_gainprm[:, 0] *= scale
+    model.actuator_biasprm[:, 1] *= scale
+
+
+def test_a_diverged_copy_keeps_its_last_state_and_ends_as_a_drop() -> None:
+    env = TaskEnv("gait", "cube")
+    env.reset(seed=0)
+    env.step(np.zeros(15))
+    last = env.batch.states[0].copy()
+    amplify_actuators(env, 100.0)
+    observation, reward, terminated, truncated, info = env.step(np.zeros(15))
+    assert info["diverged"] and info["dropped"] and terminated and not truncated
+    assert np.array_equal(info["state"], last)  # the last valid state, not NaN
+    assert np.all(np.isfinite(observation))
+    assert np.isfinite(reward) and reward <= DROP_PENALTY + 1.0, reward  # scored as a drop
     env.close()
 
 

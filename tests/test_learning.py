@@ -225,35 +225,74 @@ def test_collected_actions_are_the_losss_gaussian(tmp_path: Path) -> None:
     assert abs(float(losses["max_ratio"]) - 1.0) < 1e-4
 
 
-def test_killed_run_resumes_without_lost_or_duplicated_steps(
+def _curve_without_wall_time(directory: Path) -> list[dict[str, str]]:
+    rows = list(csv.DictReader((directory / "curve.csv").open()))
+    for row in rows:
+        del row["wall_time"]  # the one column that is a clock
+    return rows
+
+
+def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
     shared_cache: Path, tmp_path: Path
 ) -> None:
-    out = tmp_path / "killed"
+    """SIGKILL after a checkpoint, then --resume: the curve (every column but wall time) and
+    the evaluation equal an uninterrupted run's, number for number. ``er`` because its
+    reset source changes during training (the reservoir of visited states); the resumed
+    run's episodes also continue mid-way (the checkpoint falls inside them)."""
     env = {**os.environ, "RXR_BENCH_CACHE": str(shared_cache)}
-    command = [str(SCRIPTS / "rxr-bench"), "run", "--method", "fi", "--task", "gait",
-               "--object", "cube", "--budget", "smoke", "--set", "train_steps=8192",
-               "--out", str(out), "--no-progress"]  # fmt: skip
-    process = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    deadline = time.time() + 120
-    while time.time() < deadline:
-        curve = out / "curve.csv"
-        if curve.exists() and len(curve.read_text().splitlines()) >= 4:  # 3 iterations done
+    base = [str(SCRIPTS / "rxr-bench"), "run", "--method", "er", "--task", "gait",
+            "--object", "cube", "--budget", "smoke", "--set", "train_steps=6144",
+            "--no-progress", "--json"]  # fmt: skip
+    whole, killed = tmp_path / "whole", tmp_path / "killed"
+    done = subprocess.run([*base, "--out", str(whole)], env=env, capture_output=True,
+                          text=True, timeout=300)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    process = subprocess.Popen([*base, "--out", str(killed)], env=env,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    steps = 0
+    while process.poll() is None:  # wait for a checkpoint a few iterations in
+        try:
+            steps = torch.load(killed / "checkpoint.pt", weights_only=True)["steps"]
+        except (OSError, RuntimeError, EOFError):
+            steps = 0  # not written yet
+        if steps >= 2048:
+            process.send_signal(signal.SIGKILL)
             break
-        time.sleep(0.2)
-    process.send_signal(signal.SIGKILL)
+        time.sleep(0.05)
     process.wait()
-    status = json.loads((out / "status.json").read_text())["status"]
-    assert status == "running"  # killed: nobody could write anything else
+    assert process.returncode == -signal.SIGKILL, "the run finished before a checkpoint"
+    assert 2048 <= steps < 6144
+    assert json.loads((killed / "status.json").read_text())["status"] == "running"
     resumed = subprocess.run(
-        [str(SCRIPTS / "rxr-bench"), "run", "--resume", str(out), "--no-progress", "--json"],
+        [str(SCRIPTS / "rxr-bench"), "run", "--resume", str(killed), "--no-progress", "--json"],
         env=env, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert resumed.returncode == 0, resumed.stderr
-    rows = list(csv.DictReader((out / "curve.csv").open()))
-    steps = [int(float(r["steps"])) for r in rows]
-    frames = 8 * 64
-    assert steps == list(range(frames, 8192 + 1, frames))
-    assert json.loads(resumed.stdout)["train_steps_done"] == 8192
+    assert json.loads(resumed.stdout)["train_steps_done"] == 6144
+    rows = _curve_without_wall_time(killed)
+    assert [int(float(r["steps"])) for r in rows] == list(range(512, 6144 + 1, 512))
+    assert rows == _curve_without_wall_time(whole)
+    evaluation = json.loads((killed / "evaluation.json").read_text())
+    assert evaluation == json.loads((whole / "evaluation.json").read_text())
+
+
+def test_a_damaged_checkpoint_is_a_one_line_error(cli: CliRunner, tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = ["--method", "fi", "--task", "gait", "--object", "cube", "--budget", "smoke",
+            "--set", "train_steps=512", "--no-progress"]  # fmt: skip
+    assert cli("run", *args, "--out", str(out)).returncode == 0
+    checkpoint = out / "checkpoint.pt"
+    checkpoint.write_bytes(checkpoint.read_bytes()[:5000])  # cut short
+    for command in (["run", "--resume", str(out)], ["evaluate", str(out)]):
+        result = cli(*command)
+        assert result.returncode == 1, result.stderr
+        assert "Traceback" not in result.stderr, result.stderr
+        message = result.stderr.strip().splitlines()[-1]  # after the stage lines
+        assert message.startswith("rxr-bench ") and f"error: {checkpoint} is damaged" in message
+        assert "start over" in message
+    torch.save({"net": {}}, checkpoint)  # loads, but is not a whole checkpoint
+    result = cli("run", "--resume", str(out))
+    assert result.returncode == 1 and "missing optimizer" in result.stderr, result.stderr
 
 
 def test_run_usage_errors_exit_2(cli: CliRunner, tmp_path: Path) -> None:

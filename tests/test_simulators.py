@@ -90,6 +90,41 @@ def test_same_inputs_give_identical_results_and_restoring_changes_nothing(
     assert report["restore_identical"], report
 
 
+def test_divergence_is_reported_as_divergence_with_copy_and_period() -> None:
+    sim = build_simulator(get_registry(), "mujoco", "cube")
+    try:
+        sim.initial_state()  # the grasp settles on the stable model
+        sim.model.actuator_gainprm[:, 0] *= 100.0  # servos 100x stiffer: unstable
+        sim.model.actuator_biasprm[:, 1] *= 100.0
+        report = determinism(sim, batch=3, periods=4)
+    finally:
+        sim.close()
+    assert report["diverged"] == [{"copy": c, "period": 0, "time_s": 0.1} for c in range(3)], report
+    assert report["compared_copies"] == 0  # nothing left to call non-deterministic
+    assert report["repeat_identical"] and report["restore_identical"]
+
+
+def test_mujoco_warnings_are_counted_not_written_to_a_log_file(tmp_path, monkeypatch) -> None:
+    import mujoco
+
+    from rxr_bench_plugins.simulators import mujoco_backend
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo's own handler would write MUJOCO_LOG.TXT here
+    sim = build_simulator(get_registry(), "mujoco", "cube")
+    try:
+        before = sim.warning_counts()
+        data = mujoco.MjData(sim.model)
+        data.qpos[0] = np.nan
+        mujoco.mj_step(sim.model, data)
+        after = sim.warning_counts()
+    finally:
+        sim.close()
+    key = "Nan, Inf or huge value in QPOS at DOF N"
+    assert after.get(key, 0) == before.get(key, 0) + 1, after
+    assert mujoco_backend.LOGGED_WARNINGS[key] >= 1
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
+
+
 def test_mujoco_results_do_not_depend_on_thread_count_or_batch_neighbours() -> None:
     registry = get_registry()
     one = build_simulator(registry, "mujoco", "cube", options={"nthread": 0})

@@ -8,6 +8,8 @@ start from the fixed initial grasp.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from rxr_bench.resets import ResetSource
@@ -37,6 +39,29 @@ class ExploredRestarts(ResetSource):
                 if slot < self.capacity:
                     self.buffer[slot] = state
             self.seen += 1
+
+    def state_dict(self) -> dict[str, Any]:
+        return {
+            "buffer": self.buffer[: self.size].copy(),
+            "seen": self.seen,
+            "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        stored = np.asarray(state["buffer"], dtype=float)
+        if (
+            stored.ndim != 2
+            or stored.shape[1] != self.sim.state_size
+            or len(stored) > self.capacity
+        ):
+            raise ValueError(
+                f"er: a saved buffer of shape {stored.shape} does not fit "
+                f"({self.capacity}, {self.sim.state_size})"
+            )
+        self.size = len(stored)
+        self.buffer[: self.size] = stored
+        self.seen = int(state["seen"])
+        self.rng.bit_generator.state = state["rng"]
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         if self.size == 0:

@@ -18,6 +18,9 @@ after 150 steps.
 
 from __future__ import annotations
 
+import re
+from collections import Counter
+
 import mujoco
 import mujoco.rollout
 import numpy as np
@@ -33,6 +36,18 @@ FULLPHYSICS = mujoco.mjtState.mjSTATE_FULLPHYSICS.value
 CTRL = mujoco.mjtState.mjSTATE_CTRL.value
 CTRL_AND_XFRC = CTRL | mujoco.mjtState.mjSTATE_XFRC_APPLIED.value
 SENSOR_OFF = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+LOGGED_WARNINGS: Counter[str] = Counter()
+"""MuJoCo's warning messages in this process, by kind (digits as N). MuJoCo's own handler
+would append them to ``MUJOCO_LOG.TXT`` in the working directory and print them; this
+backend counts them instead, and :meth:`MujocoSimulator.warning_counts` reports them."""
+
+
+def _count_warning(message: str) -> None:
+    first = message.split(". ")[0].strip().rstrip(".")
+    LOGGED_WARNINGS[re.sub(r"\d+", "N", first)] += 1
+
+
+mujoco.set_mju_user_warning(_count_warning)
 SERIAL_READOUT_MAX = 24
 """Readouts of at most this many states run on the calling thread (see ``_sensors``)."""
 
@@ -96,7 +111,10 @@ class MujocoSimulator(Simulator):
         self._serial.close()
 
     def warning_counts(self) -> dict[str, int]:
-        counts: dict[str, int] = {}
+        """The engine's warning counters of this simulator's data, and the warning messages
+        MuJoCo logged in this process (``LOGGED_WARNINGS``, which also catches warnings
+        raised inside ``rollout``'s own threads)."""
+        counts: dict[str, int] = dict(LOGGED_WARNINGS)
         names = [n for n in dir(mujoco.mjtWarning) if n.startswith("mjWARN_")]
         for data in self.datas:
             for name in names:

@@ -1,0 +1,56 @@
+"""Reading a run's checkpoint: ``weights_only``, and a damaged file is a one-line error.
+
+A checkpoint cut short (a full disk, a copy interrupted) or written by something else must
+not end a ``--resume`` or an ``evaluate`` in a PyTorch traceback: :func:`read_checkpoint`
+names the file, what is wrong with it and what to do.
+"""
+
+from __future__ import annotations
+
+import pickle
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from rxr_bench.errors import RxrBenchError
+
+REQUIRED_KEYS = ("net", "optimizer", "steps", "wall_time", "curve")
+"""What every checkpoint holds; a resume also needs ``RESUME_KEYS``."""
+RESUME_KEYS = ("torch_rng", "env", "tracker")
+
+
+class CheckpointError(RxrBenchError):
+    """A checkpoint that cannot be read or lacks what the run needs."""
+
+
+def _start_over(path: Path) -> str:
+    return (
+        f"run `rxr-bench run` with the run's options and a new --out (or delete {path.parent}) "
+        "to start over"
+    )
+
+
+def read_checkpoint(path: Path, resume: bool = False) -> dict[str, Any]:
+    """The checkpoint at ``path``, loaded with ``weights_only=True``. ``resume``: it must
+    also hold what an exact resume needs (random streams, the environment's episodes)."""
+    if not path.exists():
+        raise CheckpointError(f"{path} does not exist: {_start_over(path)}")
+    try:
+        state = torch.load(path, weights_only=True)
+    except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile,
+            pickle.UnpicklingError) as exc:  # fmt: skip
+        reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise CheckpointError(
+            f"{path} is damaged: cut short or not a checkpoint ({reason[:120]}); "
+            f"{_start_over(path)}"
+        ) from None
+    wanted = REQUIRED_KEYS + (RESUME_KEYS if resume else ())
+    missing = [key for key in wanted if not isinstance(state, dict) or key not in state]
+    if missing:
+        raise CheckpointError(
+            f"{path} is not a complete rxr-bench checkpoint (missing {', '.join(missing)}); "
+            f"{_start_over(path)}"
+        )
+    return state
