@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import hashlib
+import io
 import itertools
 import json
 import subprocess
@@ -19,8 +21,8 @@ from rxr_bench.tree.grrt import Grower, TreeParams
 from rxr_bench.tree.holds import holds_path, node_holds
 from rxr_bench.tree.paths import extract
 from rxr_bench.tree.space import MAX_TILT
-from rxr_bench.tree.store import TreeStore
-from tests.conftest import CliRunner
+from rxr_bench.tree.store import TreeStore, tree_identity, tree_key
+from tests.conftest import SCRIPTS, CliRunner
 
 PARAMS = TreeParams(space="gait", kmax=8, seed=3)
 
@@ -81,6 +83,88 @@ def test_tree_cache_loads_resumes_and_regrows_a_corrupt_file(
     assert regrown.loaded_nodes == 0 and regrown.tree.same_nodes(small_tree)
     meta = json.loads(store.paths(regrown.key)[1].read_text())
     assert meta["identity"]["params"]["kmax"] == 8 and meta["nodes"] == 25
+
+
+def _meta_variants(record: dict) -> dict[str, object]:
+    """Malformed metadata, each of which must be detected (not raise) and regrown."""
+    bad_rng = {**record, "rng_state": {"bit_generator": "PCG64", "state": "x"}}
+    return {
+        "broken JSON": "{not json",
+        "a JSON list": [record],
+        "another key": {**record, "key": "0" * 24},
+        "nodes as text": {**record, "nodes": "25"},
+        "too many nodes": {**record, "nodes": record["nodes"] + 1},
+        "no checksum": {k: v for k, v in record.items() if k != "sha256"},
+        "rng state of the wrong shape": {**record, "rng_state": [1, 2, 3]},
+        "rng state that does not restore": bad_rng,
+    }
+
+
+def test_every_malformed_cache_file_is_detected_and_regrown(
+    sim, small_tree, tmp_path, capsys
+) -> None:
+    store = TreeStore(tmp_path)
+    grown = grow_or_load(sim, PARAMS, 25, store)
+    npz, meta = store.paths(grown.key)
+    good_meta, good_npz = meta.read_text(), npz.read_bytes()
+    variants = _meta_variants(json.loads(good_meta))
+    for name, value in variants.items():
+        meta.write_text(value if isinstance(value, str) else json.dumps(value))
+        assert store.load(grown.key) is None, name
+        assert "is corrupt" in capsys.readouterr().err, name
+    # Arrays of the wrong shape, with a checksum that matches them.
+    arrays = {n: getattr(small_tree, n) for n in small_tree.ARRAYS}
+    for name, change in {
+        "states flattened": {"states": small_tree.states.ravel()},
+        "parent pointing ahead": {"parent": np.arange(1, 26)},
+        "a short array": {"q": small_tree.q[:10]},
+    }.items():
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **{**arrays, **change})
+        npz.write_bytes(buffer.getvalue())
+        record = {**json.loads(good_meta), "sha256": hashlib.sha256(buffer.getvalue()).hexdigest()}
+        meta.write_text(json.dumps(record))
+        assert store.load(grown.key) is None, name
+        assert "is corrupt" in capsys.readouterr().err, name
+    regrown = grow_or_load(sim, PARAMS, 25, store)
+    assert regrown.loaded_nodes == 0 and regrown.tree.same_nodes(small_tree)
+    npz.write_bytes(good_npz)
+    meta.write_text(good_meta)
+    assert store.load(grown.key) is not None  # the untouched files still load
+
+
+def test_an_interrupted_growth_saves_its_nodes_and_resumes_to_the_same_tree(
+    sim, small_tree, tmp_path
+) -> None:
+    store = TreeStore(tmp_path)
+
+    def interrupt(tree, stats) -> None:
+        if stats.nodes >= 12:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        grow_or_load(sim, PARAMS, 25, store, on_progress=interrupt)
+    saved = store.load(tree_key(tree_identity(sim, PARAMS)))
+    assert saved is not None and len(saved[0]) == 12
+    resumed = grow_or_load(sim, PARAMS, 25, store)
+    assert resumed.loaded_nodes == 12
+    assert resumed.tree.same_nodes(small_tree)  # as if never interrupted
+
+
+def test_concurrent_growers_grow_the_tree_once(tmp_path) -> None:
+    command = [str(SCRIPTS / "rxr-bench"), "tree", "--object", "cube", "--nodes", "30",
+               "--kmax", "4", "--hold-sample", "1", "--cache", str(tmp_path), "--json",
+               "--no-progress"]  # fmt: skip
+    processes = [
+        subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
+    outputs = [process.communicate(timeout=300) for process in processes]
+    assert all(p.returncode == 0 for p in processes), [err for _, err in outputs]
+    summaries = [json.loads(out) for out, _ in outputs]
+    assert sorted(s["loaded_nodes"] for s in summaries) == [0, 30]  # one grew, one loaded
+    assert summaries[0]["key"] == summaries[1]["key"]
+    assert summaries[0]["max_rotation_z"] == summaries[1]["max_rotation_z"]
 
 
 def test_different_parameters_give_a_different_cache_key(sim, tmp_path) -> None:

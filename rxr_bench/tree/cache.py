@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -58,13 +59,16 @@ def grow_or_load(
     store: TreeStore | None = None,
     progress: bool = False,
     max_attempts: int | None = None,
+    on_progress: Callable[[Tree, GrowthStats], None] | None = None,
 ) -> TreeResult:
     """The tree of ``params`` with at least ``nodes`` nodes, from the cache or grown (and
-    cached). Holds the tree's lock throughout, so concurrent callers grow it once."""
+    cached). Holds the tree's lock throughout, so concurrent callers grow it once.
+    ``on_progress`` is called as growth goes (a KeyboardInterrupt it raises, like one from
+    the keyboard, saves the nodes grown so far before propagating)."""
     store = store or TreeStore()
     key = tree_key(tree_identity(sim, params))
     with store.lock(key):
-        return _grow_or_load(sim, params, nodes, store, progress, max_attempts)
+        return _grow_or_load(sim, params, nodes, store, progress, max_attempts, on_progress)
 
 
 def _grow_or_load(
@@ -74,6 +78,7 @@ def _grow_or_load(
     store: TreeStore,
     progress: bool,
     max_attempts: int | None,
+    observer: Callable[[Tree, GrowthStats], None] | None = None,
 ) -> TreeResult:
     identity = tree_identity(sim, params)
     key = tree_key(identity)
@@ -90,18 +95,24 @@ def _grow_or_load(
     latest: dict[str, Any] = {}
 
     def on_progress(tree: Tree, stats: GrowthStats) -> None:
-        latest["tree"], latest["stats"] = tree, stats
+        # The generator's state with the tree it belongs to: an interrupt mid-attempt must
+        # not save a generator that is ahead of the saved nodes.
+        latest["tree"], latest["rng"] = tree, grower_rng[0].bit_generator.state
         bar.update_to(stats.nodes, attempts=stats.attempts, max_rot=f"{stats.max_rotation_z:.2f}")
         if time.monotonic() - last_save[0] > CHECKPOINT_SECONDS:
             store.save(key, identity, tree.truncated(len(tree)), grower_rng[0])
             last_save[0] = time.monotonic()
+        if observer is not None:
+            observer(tree, stats)
 
     grower_rng = [rng if rng is not None else np.random.default_rng(params.seed)]
     try:
         tree, rng, _ = grower.grow(nodes, start_tree, grower_rng[0], on_progress, max_attempts)
     except KeyboardInterrupt:
         if "tree" in latest:
-            store.save(key, identity, latest["tree"].truncated(len(latest["tree"])), grower_rng[0])
+            saved = np.random.default_rng()
+            saved.bit_generator.state = latest["rng"]
+            store.save(key, identity, latest["tree"].truncated(len(latest["tree"])), saved)
         raise
     finally:
         bar.close()

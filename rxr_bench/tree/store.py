@@ -111,25 +111,53 @@ class TreeStore:
         return npz
 
     def load(self, key: str) -> tuple[Tree, np.random.Generator, dict[str, Any]] | None:
-        """The stored tree, or None when absent or corrupt (a corrupt one is reported)."""
+        """The stored tree, or None when absent or malformed in any way (reported): a cut or
+        altered file, broken or wrong-shaped JSON, another key's record, arrays of the wrong
+        shape or length, a generator state that does not restore."""
         npz, meta = self.paths(key)
         if not npz.exists() or not meta.exists():
             return None
         try:
             record = json.loads(meta.read_text())
+            _check_record(record, key)
             data = npz.read_bytes()
             if hashlib.sha256(data).hexdigest() != record["sha256"]:
                 raise ValueError("checksum mismatch")
             with np.load(npz, allow_pickle=False) as arrays:
                 tree = Tree(**{name: arrays[name] for name in Tree.ARRAYS})
-            if len(tree) != record["nodes"]:
-                raise ValueError("node count mismatch")
+            _check_arrays(tree, record["nodes"])
             rng = np.random.default_rng()
             rng.bit_generator.state = record["rng_state"]
-        except (OSError, ValueError, KeyError, zipfile.BadZipFile) as exc:
+        except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile) as exc:
             print(
                 f"rxr-bench: warning: tree cache {npz} is corrupt ({exc}); regrowing it",
                 file=sys.stderr,
             )
             return None
         return tree, rng, record
+
+
+def _check_record(record: Any, key: str) -> None:
+    if not isinstance(record, dict):
+        raise ValueError(f"metadata is a JSON {type(record).__name__}, not an object")
+    if record.get("key") != key:
+        raise ValueError(f"metadata names key {record.get('key')!r}, not {key!r}")
+    nodes = record.get("nodes")
+    if not isinstance(nodes, int) or isinstance(nodes, bool) or nodes < 1:
+        raise ValueError(f"metadata node count {nodes!r} is not a positive integer")
+    if not isinstance(record.get("sha256"), str):
+        raise ValueError("metadata has no checksum")
+    if not isinstance(record.get("rng_state"), dict):
+        raise ValueError("metadata has no generator state")
+
+
+def _check_arrays(tree: Tree, nodes: int) -> None:
+    for name in Tree.ARRAYS:
+        array = getattr(tree, name)
+        if array.ndim == 0 or len(array) != nodes:
+            raise ValueError(f"array {name!r} has shape {array.shape}, not {nodes} rows")
+    if tree.states.ndim != 2:
+        raise ValueError(f"states have shape {tree.states.shape}, not (nodes, state size)")
+    parent = tree.parent
+    if not np.issubdtype(parent.dtype, np.integer) or np.any(parent[1:] >= np.arange(1, nodes)):
+        raise ValueError("parent links do not point to earlier nodes")
