@@ -96,11 +96,18 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.resume:
         from rxr_bench.runner import Run
 
-        if (
-            args.method or args.task or args.object or args.out or args.set or args.task_option
-            or args.ppo
-        ):  # fmt: skip
-            raise UsageError("--resume takes the run's own configuration; give nothing else")
+        given = [
+            f"--{name.replace('_', '-')}"
+            for name in ("method", "task", "object", "simulator", "budget", "seed", "set",
+                         "task_option", "ppo", "out", "dry_run")
+            if getattr(args, name) is not None and getattr(args, name) is not False
+            and getattr(args, name) != []
+        ]  # fmt: skip
+        if given:
+            raise UsageError(
+                f"--resume takes the run's own configuration; drop {', '.join(given)} "
+                "(--threads, --record and --no-progress may be given)"
+            )
         run = Run(
             Path(args.resume),
             progress=not args.no_progress,
@@ -113,6 +120,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         missing = [f"--{n}" for n in ("method", "task", "object") if not getattr(args, n)]
         if missing:
             raise UsageError(f"the following arguments are required: {', '.join(missing)}")
+        args.simulator = args.simulator or "mujoco"
+        args.budget = args.budget or DEFAULT_BUDGET
+        args.seed = 0 if args.seed is None else args.seed
         if args.seed < 0:
             raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
         from rxr_bench.envs import parse_task_options
@@ -409,9 +419,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--method", help="method name (see 'rxr-bench plugins')")
     run.add_argument("--task", help="task name: gait, g2r, reorient, ...")
     run.add_argument("--object", help="object name: sphere, cube, ..., U")
-    run.add_argument("--simulator", default="mujoco", help="physics backend (default: mujoco)")
+    run.add_argument("--simulator", help="physics backend (default: mujoco)")
     run.add_argument(
-        "--budget", default="small", help="budget: smoke, mini, small (default), medium, paper"
+        "--budget", help=f"budget: smoke, mini, small, medium, paper (default: {DEFAULT_BUDGET})"
     )
     run.add_argument(
         "--set",
@@ -429,7 +439,7 @@ def build_parser() -> argparse.ArgumentParser:
         "fields and their reasons: rxr_bench/ppo_config.py); kept out of the default's "
         "leaderboard column",
     )
-    run.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    run.add_argument("--seed", type=int, help="random seed (default: 0)")
     run.add_argument(
         "--task-option",
         action="append",

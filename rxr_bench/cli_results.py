@@ -138,7 +138,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from rxr_bench.sweep import SweepSpec, parse_seeds, run_sweep
+    from rxr_bench.sweep import SweepSpec, check_sweep, parse_seeds, run_sweep
 
     def names(text: str) -> tuple[str, ...]:
         return tuple(dict.fromkeys(x.strip() for x in text.split(",") if x.strip()))
@@ -174,7 +174,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.update(1)
 
-    print(f"rxr-bench sweep: {total} runs on {args.engine} into {spec.out}", file=sys.stderr)
+    check_sweep(spec, args.engine, args.workers)
+    runs = f"{total} run{'s' if total != 1 else ''}"
+    print(f"rxr-bench sweep: {runs} on {args.engine} into {spec.out}", file=sys.stderr)
     try:
         results = run_sweep(spec, args.engine, args.workers, args.address, args.gpus, on_result)
     finally:

@@ -207,6 +207,24 @@ def _local(spec: SweepSpec, cells: list[Cell], workers: int) -> Iterator[CellRes
             yield future.result()
 
 
+def check_sweep(spec: SweepSpec, engine: str, workers: int) -> None:
+    """A usage error for what the sweep cannot run with, before anything runs."""
+    if engine not in ENGINES:
+        raise UsageError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
+    for flag, value, least in (
+        ("--workers", workers, 1),
+        ("--threads", spec.threads, 1),
+        ("--retries", spec.retries, 0),
+    ):
+        if value < least:
+            raise UsageError(f"{flag} must be at least {least}, got {value}")
+    if engine == "ray":
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise UsageError("--engine ray needs Ray: pip install 'rxr-bench[ray]'") from None
+
+
 def _ray(
     spec: SweepSpec, cells: list[Cell], workers: int, address: str | None, gpus: float
 ) -> Iterator[CellResult]:
@@ -243,10 +261,7 @@ def run_sweep(
     on_result: Callable[[CellResult, int, int], None] | None = None,
 ) -> list[CellResult]:
     """Every cell of the grid; ``on_result(result, finished, total)`` after each."""
-    if engine not in ENGINES:
-        raise UsageError(f"unknown engine {engine!r}; valid: {', '.join(ENGINES)}")
-    if workers < 1 or spec.threads < 1 or spec.retries < 0:
-        raise UsageError("--workers and --threads must be at least 1, --retries at least 0")
+    check_sweep(spec, engine, workers)
     validate(spec)
     spec.out.mkdir(parents=True, exist_ok=True)
     cells = spec.cells()

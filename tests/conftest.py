@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from collections.abc import Callable
@@ -49,7 +50,11 @@ def no_files_in_the_working_tree() -> object:
 
 
 def pip_install_target(package: Path, target: Path) -> Path:
-    """Install a plugin package with pip, as a user would, into its own site directory."""
+    """Install a plugin package with pip, as a user would, into its own site directory
+    (from a copy: setuptools writes build/ and *.egg-info beside the sources)."""
+    source = target.parent / f"{target.name}-source"
+    shutil.copytree(package, source, ignore=shutil.ignore_patterns("build", "*.egg-info"))
+    package = source
     subprocess.run(
         [
             sys.executable,

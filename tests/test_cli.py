@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+from pathlib import Path
 
 import pytest
 
-from tests.conftest import CliRunner
+from tests.conftest import PACKAGES, SCRIPTS, CliRunner, pip_install_target
 from tests.test_plugins import BUILTIN_NAMES
 
 
@@ -88,6 +91,123 @@ def test_run_dry_run_prints_the_resolved_plan(cli: CliRunner) -> None:
     assert components["simulator"]["name"] == "mujoco"
     assert plan["request"]["seed"] == 0
     assert plan["suite_version"]
+
+
+RUN = ("run", "--method", "fi", "--task", "gait", "--object", "cube")
+SWEEP = ("sweep", "--methods", "fi", "--tasks", "gait", "--objects", "cube")
+BAD_INPUTS = {
+    "--threads 0": (
+        (*RUN, "--threads", "0"), 2, "rxr-bench run: error: --threads must be at least 1, got 0"
+    ),
+    "tree --nodes 0": (
+        ("tree", "--object", "cube", "--nodes", "0"), 2,
+        "rxr-bench tree: error: --nodes, --reset-nodes and --kmax must be at least 1",
+    ),
+    "a negative --alpha": (
+        ("tree", "--object", "cube", "--alpha", "-1"), 2, "and --alpha positive",
+    ),
+    "an --alpha that is no number": (
+        ("tree", "--object", "cube", "--alpha", "abc"), 2,
+        "argument --alpha: invalid float value: 'abc'",
+    ),
+    "run --record x.json": (
+        (*RUN, "--record", "x.json"), 2,
+        "rxr-bench run: error: --record needs a .mcap file name, got x.json",
+    ),
+    "--set without =": (
+        (*RUN, "--set", "train_steps"), 2, "budget override 'train_steps' must be KEY=VALUE",
+    ),
+    "sweep --workers 0": (
+        (*SWEEP, "--workers", "0"), 2,
+        "rxr-bench sweep: error: --workers must be at least 1, got 0",
+    ),
+    "sweep --retries -1": (
+        (*SWEEP, "--retries", "-1"), 2,
+        "rxr-bench sweep: error: --retries must be at least 0, got -1",
+    ),
+}  # fmt: skip
+
+
+def _one_line_error(result: subprocess.CompletedProcess[str]) -> str:
+    assert "Traceback" not in result.stderr, result.stderr
+    errors = [line for line in result.stderr.splitlines() if "error:" in line]
+    assert len(errors) == 1, result.stderr
+    return errors[0]
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUTS))
+def test_each_bad_input_is_one_line_with_its_exit_code(
+    cli: CliRunner, case: str, tmp_path: Path
+) -> None:
+    args, code, message = BAD_INPUTS[case]
+    result = cli(*args, "--out", str(tmp_path / "out")) if args[0] == "sweep" else cli(*args)
+    assert result.returncode == code, result.stderr
+    assert message in _one_line_error(result)
+    assert not (tmp_path / "out" / "sweep.json").exists()  # refused before anything ran
+
+
+@pytest.fixture(scope="module")
+def hold_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A finished run directory (the hold reference on the smoke budget: seconds)."""
+    root = tmp_path_factory.mktemp("hold-run")
+    out = root / "run"
+    result = subprocess.run(
+        [str(SCRIPTS / "rxr-bench"), "run", "--method", "hold", "--task", "gait", "--object",
+         "cube", "--budget", "smoke", "--out", str(out), "--no-progress"],
+        capture_output=True, text=True, timeout=300,
+        env={**os.environ, "RXR_BENCH_CACHE": str(root / "cache")},
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+@pytest.mark.parametrize(
+    ("extra", "message"),
+    [
+        (("--write", "--target", "sim"), "--write and --record apply to simulation evaluation"),
+        (("--target", "sim", "--trial-seconds", "0"), "--trial-seconds must be positive, got 0"),
+        (("--target", "sim", "--trials", "0"), "--trials must be at least 1, got 0"),
+    ],
+)
+def test_evaluate_refuses_bad_target_options(
+    cli: CliRunner, hold_run: Path, extra: tuple[str, ...], message: str
+) -> None:
+    before = sorted(p.name for p in hold_run.rglob("*"))
+    result = cli("evaluate", str(hold_run), *extra)
+    assert result.returncode == 2 and message in _one_line_error(result)
+    assert sorted(p.name for p in hold_run.rglob("*")) == before  # nothing written
+
+
+def test_resume_with_other_flags_names_them(cli: CliRunner, hold_run: Path) -> None:
+    result = cli("run", "--resume", str(hold_run), "--seed", "0", "--budget", "small")
+    assert result.returncode == 2
+    assert "--resume takes the run's own configuration; drop --budget, --seed" in _one_line_error(
+        result
+    )
+
+
+def test_engine_ray_without_ray_says_how_to_install_it(cli: CliRunner, tmp_path: Path) -> None:
+    no_ray = tmp_path / "no-ray"
+    (no_ray / "ray").mkdir(parents=True)
+    (no_ray / "ray" / "__init__.py").write_text("raise ImportError('No module named ray')\n")
+    result = cli(*SWEEP, "--engine", "ray", "--out", str(tmp_path / "out"), sites=(no_ray,))
+    assert result.returncode == 2
+    assert "--engine ray needs Ray: pip install 'rxr-bench[ray]'" in _one_line_error(result)
+    assert not (tmp_path / "out" / "sweep.json").exists()
+
+
+@pytest.fixture(scope="module")
+def heavy_site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return pip_install_target(PACKAGES / "heavy_object", tmp_path_factory.mktemp("heavy"))
+
+
+def test_check_sim_exits_1_when_a_check_fails(cli: CliRunner, heavy_site: Path) -> None:
+    passing = cli("check-sim", "--object", "cube")
+    assert passing.returncode == 0, passing.stdout + passing.stderr
+    assert "FAIL" not in passing.stdout
+    failing = cli("check-sim", "--object", "lead_cube", sites=(heavy_site,))
+    assert failing.returncode == 1, failing.stdout + failing.stderr
+    assert "  FAIL  grasp_holds" in failing.stdout and "PASS  kinematics" in failing.stdout
 
 
 @pytest.mark.parametrize("command", ["plugins", "run"])
