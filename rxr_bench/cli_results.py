@@ -75,7 +75,11 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
     if not (Path(args.run) / "config.json").is_file():  # before importing torch
         raise UsageError(f"{args.run} is not a run directory (no config.json)")
     if args.target is not None:
+        if args.simulator is not None:
+            raise UsageError("--simulator and --target are separate evaluations; give one")
         return _evaluate_on_target(args)
+    if args.simulator is not None:
+        return _evaluate_on_simulator(args)
     if args.protocol is not None or args.target_option or args.trials or args.trial_seconds:
         raise UsageError("--protocol, --target-option, --trials and --trial-seconds need --target")
     if args.record and not args.record.endswith(".mcap"):
@@ -90,6 +94,31 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         print(json.dumps(evaluation, indent=2))
     else:
         print(format_evaluation(evaluation))
+    return 0
+
+
+def _evaluate_on_simulator(args: argparse.Namespace) -> int:
+    from rxr_bench.cross_engine import engine_result_path, evaluate_on_simulator
+
+    if args.write:
+        raise UsageError(
+            "--write rewrites the run's own evaluation.json; an evaluation on another "
+            f"--simulator is always stored in {engine_result_path(Path(args.run), args.simulator)}"
+        )
+    if args.target_option or args.trials or args.trial_seconds:
+        raise UsageError("--target-option, --trials and --trial-seconds need --target")
+    if args.record and not args.record.endswith(".mcap"):
+        raise UsageError(f"--record needs a .mcap file name, got {args.record}")
+    record = Path(args.record) if args.record else None
+    stored = evaluate_on_simulator(
+        Path(args.run), args.simulator, record=record, protocol=args.protocol
+    )
+    if args.json:
+        print(json.dumps(stored, indent=2))
+    else:
+        print(f"on {stored['simulator']} (trained on {stored['trained_on']}):")
+        print(format_evaluation(stored))
+        print(f"stored in {engine_result_path(Path(args.run), args.simulator)}")
     return 0
 
 
@@ -298,19 +327,27 @@ def add_parsers(sub) -> None:
         "evaluation set of its task, object, simulator and budget. Deterministic: the same "
         "checkpoint always gives the same numbers. With --target, run the revolutions "
         "protocol closed loop on a hardware target instead (sim, sim2real, dynamixel) and "
-        "store it in RUN/targets/.",
+        "store it in RUN/targets/. With --simulator, evaluate on another physics engine's "
+        "version of the evaluation set and store it in RUN/engines/ (the cross-engine gap).",
     )
     evaluate.add_argument("run", metavar="RUN", help="run directory")
     evaluate.add_argument("--write", action="store_true", help="rewrite its evaluation.json")
     evaluate.add_argument("--record", metavar="FILE.mcap", help="record the episodes to MCAP")
     evaluate.add_argument("--json", action="store_true", help="print the evaluation as JSON")
     evaluate.add_argument(
+        "--simulator",
+        help="evaluate on another physics engine (e.g. pybullet for a MuJoCo-trained run); "
+        "stored in RUN/engines/, read by the leaderboard as 'M · <simulator>'",
+    )
+    evaluate.add_argument(
         "--target",
         help="run the policy closed loop on a hardware target instead (sim, sim2real, "
         "dynamixel; see 'rxr-bench plugins --kind hardware_target'); stored in RUN/targets/",
     )
     evaluate.add_argument(
-        "--protocol", help="protocol to run on the target (default and only: revolutions)"
+        "--protocol",
+        help="protocol to run on the target (default and only: revolutions), or the one "
+        "protocol to run with --simulator (default: all)",
     )
     evaluate.add_argument(
         "--target-option",

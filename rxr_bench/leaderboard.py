@@ -25,6 +25,7 @@ from typing import Any
 
 import pandas as pd
 
+from rxr_bench.cross_engine import load_engine_results
 from rxr_bench.errors import UsageError
 from rxr_bench.hardware import load_target_results
 from rxr_bench.stats import CONFIDENCE, RESAMPLES, bootstrap_ci, difference_ci, iqm
@@ -51,6 +52,8 @@ class RunRecord:
     evaluation: dict[str, Any] | None
     targets: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Complete hardware-target evaluations stored beside the run, by target."""
+    engines: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Complete evaluations on other physics engines stored beside the run, by simulator."""
 
     @property
     def request(self) -> dict[str, Any]:
@@ -131,7 +134,8 @@ def collect(
             )
             continue
         targets = load_target_results(directory)
-        collection.runs.append(RunRecord(name, status, config, evaluation, targets))
+        engines = load_engine_results(directory)
+        collection.runs.append(RunRecord(name, status, config, evaluation, targets, engines))
     if methods is not None:
         present = {run.request["method"] for run in collection.runs}
         absent = [m for m in methods if m not in present]
@@ -190,7 +194,55 @@ def _frame(runs: list[RunRecord], categories: dict[str, str]) -> pd.DataFrame:
                     }
                 )
         rows.extend(_target_rows(run, common, method_versions))
+        rows.extend(_engine_rows(run, common, method_versions))
     return pd.DataFrame(rows)
+
+
+ACROSS_ENGINES = "across engines"
+"""Suffix of the tables that compare a run's own engine with another's."""
+
+
+def _engine_rows(run: RunRecord, common: dict[str, Any], method_versions: str) -> list[dict]:
+    """Rows of the cross-engine tables ("<protocol> across engines"): the run's own score
+    (column M), its score on another engine's version of the evaluation set (M · E) and the
+    gap (M · E gap: E's minus the own engine's, seed by seed)."""
+    assert run.evaluation is not None
+    rows = []
+    method = run.request["method"]
+    own = run.evaluation
+    for engine, other in run.engines.items():
+        for protocol, result in other["protocols"].items():
+            mine = own["protocols"].get(protocol)
+            if mine is None or mine["version"] != result["version"]:
+                continue
+            eval_sets = (
+                f"{common['simulator']} {own['eval_set']['digest']} / "
+                f"{engine} {other['eval_set']['digest']}"
+            )
+            base = {
+                **common,
+                "protocol": f"{protocol} {ACROSS_ENGINES}",
+                "protocol_version": result["version"],
+                "eval_set_version": other["eval_set"]["version"],
+                "eval_set": eval_sets,
+            }
+            versions = f"{method_versions} / {engine} v{other.get('simulator_version', '?')}"
+            for metric in result["leaderboard"]:
+                value = float(result["metrics"][metric])
+                lower = metric in result.get("lower_is_better", [])
+                # the commit that made each number: the run's, or the engine evaluation's
+                theirs = str(other.get("git_commit", "unknown"))[:12]
+                cells = (
+                    (method, float(mine["metrics"][metric]), method_versions, common["commit"]),
+                    (f"{method} · {engine}", value, versions, theirs),
+                    (f"{method} · {engine} gap", value - float(mine["metrics"][metric]),
+                     versions, theirs),
+                )  # fmt: skip
+                for column, number, column_versions, commit in cells:
+                    rows.append({**base, "metric": metric, "lower_is_better": lower,
+                                 "value": number, "method": column, "commit": commit,
+                                 "method_versions": column_versions})  # fmt: skip
+    return rows
 
 
 def _target_rows(run: RunRecord, common: dict[str, Any], method_versions: str) -> list[dict]:
@@ -275,7 +327,7 @@ def build(collection: Collection, categories: dict[str, str],
           method_order: list[str]) -> dict[str, Any]:  # fmt: skip
     """The tables, as plain data (what ``--format json`` prints)."""
     frame = _frame(collection.runs, categories)
-    targets = sorted({t for run in collection.runs for t in run.targets})
+    targets = sorted({t for run in collection.runs for t in (*run.targets, *run.engines)})
     method_order = column_order(method_order, targets)
     tables = []
     if not frame.empty:
@@ -475,7 +527,8 @@ def to_markdown(data: dict[str, Any]) -> str:
     made = data["provenance"]
     if made["runs"]:
         out.append(
-            f"From {made['runs']} complete runs created {made['created_first']} to "
+            f"From {made['runs']} complete run{'s' if made['runs'] != 1 else ''} created "
+            f"{made['created_first']} to "
             f"{made['created_last']} on {'; '.join(made['machines'])}; Python "
             f"{', '.join(made['python'])}, torch {', '.join(made['torch'])}; commits "
             f"{', '.join(c[:12] for c in made['commits'])}.\n"

@@ -433,12 +433,21 @@ def evaluate_policy(
     progress: bool = False,
     record: Path | None = None,
     metadata: dict[str, Any] | None = None,
+    only: str | None = None,
 ) -> dict[str, Any]:
-    """Every applicable protocol on the task's evaluation set, with ``policy`` (for a trained
-    net, :func:`deterministic`: then a function of the weights and the evaluation set
-    alone, the run's seed playing no part)."""
-    eval_set = build_eval_set(sim, task, request.object, budget, progress=progress)
+    """Every applicable protocol (or ``only`` that one) on the task's evaluation set, with
+    ``policy`` (for a trained net, :func:`deterministic`: then a function of the weights and
+    the evaluation set alone, the run's seed playing no part)."""
     protocols = load_protocols(request.task)
+    if only is not None:
+        names = [p.name for p in protocols]
+        if only not in names:
+            raise UsageError(
+                f"protocol '{only}' does not apply to the {request.task} task; valid: "
+                f"{', '.join(names)}"
+            )
+        protocols = [p for p in protocols if p.name == only]
+    eval_set = build_eval_set(sim, task, request.object, budget, progress=progress)
     recorder = None
     if record is not None:
         recorder = Recorder(
