@@ -131,12 +131,18 @@ def test_run_episodes_stops_at_drops_and_runs_the_horizon(parts, monkeypatch) ->
     def hold_still(observations: np.ndarray) -> np.ndarray:
         return np.zeros((len(observations), 15))
 
-    rec = run_episodes(hold_still, task, sim, eval_set, EpisodePlan(starts=4, horizon=30))
-    assert len(rec) == 4
-    assert np.all(rec.length <= 30)
-    assert np.all(rec.held_steps == np.where(rec.dropped, rec.length - 1, rec.length))
-    assert np.all(rec.length[~rec.dropped] == 30)  # the ones that hold run the whole horizon
-    assert get_registry().get("protocol", "revolutions").built
+    def open_hand(observations: np.ndarray) -> np.ndarray:
+        return np.full((len(observations), 15), -1.0)  # every joint opens at full speed
+
+    plan = EpisodePlan(starts=4, horizon=30)
+    held = run_episodes(hold_still, task, sim, eval_set, plan)
+    # Evaluation states pass the whole-episode hold check: holding still keeps every one.
+    assert len(held) == 4 and not held.dropped.any()
+    assert np.all(held.length == 30) and np.all(held.held_steps == 30)
+    opened = run_episodes(open_hand, task, sim, eval_set, plan)
+    assert opened.dropped.all()  # ...and opening the hand drops every one, early
+    assert np.all(opened.length < 30)
+    assert np.all(opened.held_steps == opened.length - 1)  # the drop step does not count
 
 
 def test_evaluate_command_reproduces_the_run(

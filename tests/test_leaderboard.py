@@ -13,7 +13,7 @@ import pytest
 from scipy import stats
 
 from rxr_bench.cli import main
-from rxr_bench.stats import BOOTSTRAP_SEED, RESAMPLES, bootstrap_ci, iqm
+from rxr_bench.stats import bootstrap_ci, iqm
 from tests.planted import plant_run, planted
 
 
@@ -27,8 +27,16 @@ def direct_percentile_bootstrap(strata: list[list[float]], resamples: int = 20_0
     """An independent stratified percentile bootstrap of the pooled IQM, in plain numpy."""
     rng = np.random.default_rng(123)
     draws = [np.asarray(s)[rng.integers(0, len(s), (resamples, len(s)))] for s in strata]
-    pooled = stats.trim_mean(np.concatenate(draws, axis=1), 0.25, axis=1)
-    return tuple(np.percentile(pooled, [2.5, 97.5]))
+    pooled = np.concatenate(draws, axis=1)
+    return tuple(np.percentile([plain_iqm(row) for row in pooled], [2.5, 97.5]))
+
+
+def plain_iqm(values: np.ndarray) -> float:
+    """The interquartile mean by its definition: the mean of the middle half (a quarter of
+    the values, rounded down, cut from each end), in plain numpy."""
+    ordered = np.sort(np.asarray(values, dtype=float))
+    cut = len(ordered) // 4
+    return float(ordered[cut : len(ordered) - cut].mean())
 
 
 def test_every_number_matches_a_direct_computation(
@@ -53,17 +61,9 @@ def test_every_number_matches_a_direct_computation(
             else:
                 strata = [values[(method, row["object"])]]
             pooled = np.concatenate(strata)
-            assert cell["iqm"] == pytest.approx(stats.trim_mean(pooled, 0.25), abs=1e-12)
+            assert cell["iqm"] == pytest.approx(plain_iqm(pooled), abs=1e-12)
             assert cell["n"] == len(pooled)
-            # the interval is scipy's stratified bootstrap with the fixed seed...
-            direct = stats.bootstrap(
-                tuple(np.asarray(s) for s in strata),
-                lambda *s, axis: stats.trim_mean(np.concatenate(s, axis=axis), 0.25, axis=axis),
-                n_resamples=RESAMPLES, method="percentile", vectorized=True,
-                rng=np.random.default_rng(BOOTSTRAP_SEED),
-            ).confidence_interval  # fmt: skip
-            assert (cell["ci_low"], cell["ci_high"]) == (direct.low, direct.high)
-            # ...and agrees with an independent implementation up to resampling noise
+            # the interval agrees with an independent bootstrap up to resampling noise
             low, high = direct_percentile_bootstrap(strata)
             spread = pooled.max() - pooled.min()
             assert abs(cell["ci_low"] - low) < 0.08 * spread

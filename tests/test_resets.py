@@ -241,7 +241,10 @@ def test_tree_command_prints_statistics_and_cache_path(cli: CliRunner, tmp_path)
     resets = summary["reset_states"]
     assert resets["path_nodes"] == 6 and resets["episode_seconds"] == 20
     assert resets["sampled"] == min(5, resets["reset_states"]) and resets["holds_episode"] == 1
-    assert summary["expansions_attempted"] >= 5
+    # The figures are the cached tree's own, read back from the file it names.
+    with np.load(summary["cache_path"], allow_pickle=False) as arrays:
+        assert summary["expansions_attempted"] == int(arrays["attempts"][5])
+        assert summary["max_rotation_z"] == pytest.approx(float(arrays["rotation_z"][:6].max()))
     assert len(summary["history"]["max_rotation_z"]) == 6
 
 
@@ -257,7 +260,9 @@ def test_resets_command_reports_stability_and_coverage(cli: CliRunner, tmp_path)
     tree = sources["rxr_tree"]
     assert tree["holds_episode"] == 1.0 and tree["sampled"] == 4
     assert tree["distinct_states"] == tree["reset_states"] <= tree["path_nodes"]
-    assert tree["yaw_coverage"] >= sources["fi"]["yaw_coverage"]
+    assert sources["fi"]["yaw_coverage"] == pytest.approx(1 / 36)  # one state: one 10° bin
+    # The tree's path states turn the cube through several bins (measured: 11 of 36).
+    assert 3 / 36 <= tree["yaw_coverage"] <= tree["reset_states"] / 36
 
 
 def test_unknown_reset_source_exits_2_with_did_you_mean(cli: CliRunner) -> None:
