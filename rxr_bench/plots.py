@@ -15,6 +15,7 @@ from __future__ import annotations
 import csv
 import json
 from collections import defaultdict
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -71,14 +72,24 @@ def _read_curve(directory: Path, metric: str) -> tuple[np.ndarray, np.ndarray]:
     return steps[keep], values[keep]
 
 
-def learning_curves(
-    paths: list[Path],
-    out: Path,
-    categories: dict[str, str],
-    method_order: list[str],
-    metric: str = "mean_return",
-    formats: tuple[str, ...] = ("png", "svg"),
-) -> list[Path]:
+@dataclass
+class CurveLine:
+    """One plotted line of a learning-curve panel: the mean over ``n`` curves on ``grid``,
+    and its 95 % t-interval band."""
+
+    method: str
+    n: int
+    grid: np.ndarray
+    mean: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+
+
+def curve_lines(
+    paths: list[Path], categories: dict[str, str], method_order: list[str], metric: str
+) -> dict[tuple[str, str, str], dict[str, list[CurveLine]]]:
+    """What the learning-curve figures plot: per (task, simulator, budget) figure, per
+    category panel (in panel order), its lines (in method order)."""
     collection = collect(paths)
     if not collection.runs:
         raise UsageError("no complete runs to plot")
@@ -87,30 +98,50 @@ def learning_curves(
         request, budget = run.request, run.config["budget"]
         key = (request["task"], request["simulator"], f"{budget['name']} v{budget['version']}")
         groups[key].append(run)
-    plt = _pyplot()
-    written = []
     rank = {name: i for i, name in enumerate(method_order)}
-    for (task, simulator, budget), runs in sorted(groups.items()):
+    figures: dict[tuple[str, str, str], dict[str, list[CurveLine]]] = {}
+    for key, runs in sorted(groups.items()):
         by_panel: dict[str, dict[str, list]] = defaultdict(lambda: defaultdict(list))
         for run in runs:
             category = categories.get(run.request["object"], "other")
             by_panel[category][run.request["method"]].append(
                 _read_curve(Path(run.directory), metric)
             )
-        panels = sorted(by_panel, key=lambda c: (category_key(c), c))
-        fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
-        for ax, category in zip(axes[0], panels, strict=True):
-            methods = sorted(by_panel[category], key=lambda m: (rank.get(m, len(rank)), m))
-            for method in methods:
+        panels: dict[str, list[CurveLine]] = {}
+        for category in sorted(by_panel, key=lambda c: (category_key(c), c)):
+            lines = []
+            for method in sorted(by_panel[category], key=lambda m: (rank.get(m, len(rank)), m)):
                 curves = [c for c in by_panel[category][method] if len(c[0]) > 0]
                 if not curves:
                     continue
                 end = min(c[0][-1] for c in curves)
                 grid = np.linspace(0.0, end, GRID_POINTS)
                 values = np.array([np.interp(grid, s, v) for s, v in curves])
-                mean, low, high = _band(values)
-                (line,) = ax.plot(grid, mean, label=f"{method} (n={len(curves)})")
-                ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2, lw=0)
+                lines.append(CurveLine(method, len(curves), grid, *_band(values)))
+            panels[category] = lines
+        figures[key] = panels
+    return figures
+
+
+def learning_curves(
+    paths: list[Path],
+    out: Path,
+    categories: dict[str, str],
+    method_order: list[str],
+    metric: str = "mean_return",
+    formats: tuple[str, ...] = ("png", "svg"),
+) -> list[Path]:
+    """Draw :func:`curve_lines`, one figure per task, simulator and budget."""
+    figures = curve_lines(paths, categories, method_order, metric)
+    plt = _pyplot()
+    written = []
+    for (task, simulator, budget), panels in figures.items():
+        fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
+        for ax, (category, lines) in zip(axes[0], panels.items(), strict=True):
+            for line in lines:
+                (drawn,) = ax.plot(line.grid, line.mean, label=f"{line.method} (n={line.n})")
+                ax.fill_between(line.grid, line.low, line.high, color=drawn.get_color(),
+                                alpha=0.2, lw=0)  # fmt: skip
             ax.set_title(f"{category} objects")
             ax.set_xlabel("environment steps")
             ax.set_ylabel(metric.replace("_", " "))
@@ -150,18 +181,20 @@ def _load_tree(npz: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     return statistics(tree), record["identity"]
 
 
-def tree_growth(
-    paths: list[Path], out: Path, formats: tuple[str, ...] = ("png", "svg")
-) -> list[Path]:
+def growth_lines(
+    paths: list[Path],
+) -> dict[tuple[str, str, str], dict[int, tuple[np.ndarray, np.ndarray, int]]]:
+    """What the tree-growth figures plot: per (object, simulator, space), per K_max, the
+    expansions grid, the mean running maximum rotation over the trees on it, and how many
+    trees."""
     by_group: dict[tuple[str, str, str], dict[int, list]] = defaultdict(lambda: defaultdict(list))
     for npz in _tree_files(paths):
         stats_, identity = _load_tree(npz)
         group = (identity["object"]["name"], identity["simulator"], identity["params"]["space"])
         by_group[group][int(identity["params"]["kmax"])].append(stats_["history"])
-    plt = _pyplot()
-    written = []
-    for (obj, simulator, space), by_kmax in sorted(by_group.items()):
-        fig, ax = plt.subplots(figsize=(5.0, 3.6))
+    lines: dict[tuple[str, str, str], dict[int, tuple[np.ndarray, np.ndarray, int]]] = {}
+    for group, by_kmax in sorted(by_group.items()):
+        lines[group] = {}
         for kmax in sorted(by_kmax):
             histories = by_kmax[kmax]
             end = min(h["expansions"][-1] for h in histories)
@@ -171,7 +204,20 @@ def tree_growth(
             values = np.array(
                 [np.interp(grid, h["expansions"], h["max_rotation_z"]) for h in histories]
             )
-            ax.plot(grid, values.mean(axis=0), label=f"K_max = {kmax} ({len(histories)} trees)")
+            lines[group][kmax] = (grid, values.mean(axis=0), len(histories))
+    return lines
+
+
+def tree_growth(
+    paths: list[Path], out: Path, formats: tuple[str, ...] = ("png", "svg")
+) -> list[Path]:
+    """Draw :func:`growth_lines`, one figure per object, simulator and space."""
+    plt = _pyplot()
+    written = []
+    for (obj, simulator, space), by_kmax in growth_lines(paths).items():
+        fig, ax = plt.subplots(figsize=(5.0, 3.6))
+        for kmax, (grid, mean, count) in by_kmax.items():
+            ax.plot(grid, mean, label=f"K_max = {kmax} ({count} trees)")
         ax.set_xscale("log")
         ax.set_xlabel("expansions attempted")
         ax.set_ylabel("max z rotation (rad)")
