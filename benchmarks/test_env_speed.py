@@ -7,7 +7,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from benchmarks.conftest import interleaved_bests, short, verdict
+from benchmarks.conftest import Ratio, interleaved_times, short, verdict
 from rxr_bench.envs import BatchedTaskEnv, TaskEnv
 
 N, THREADS = 16, 2
@@ -49,8 +49,11 @@ class BareRollout:
         self.pool.close()
 
 
-def measure_against_bare_rollout(steps: int, rounds: int) -> tuple[float, dict[str, float]]:
-    """The batched environment against a bare rollout of the same physics: (ratio, rates)."""
+def measure_against_bare_rollout(
+    steps: int, rounds: int, benchmark=None
+) -> tuple[Ratio, dict[str, float]]:
+    """The batched environment against a bare rollout of the same physics: (ratio, rates).
+    With ``benchmark``, pytest-benchmark also times one environment pass."""
     batched = BatchedTaskEnv(N, task="gait", object="cube", sim_options={"nthread": THREADS})
     try:
         batched.reset(seed=0)
@@ -62,11 +65,16 @@ def measure_against_bare_rollout(steps: int, rounds: int) -> tuple[float, dict[s
             for action in actions:
                 batched.step(action)
 
-        ours, bare = interleaved_bests([run_batched, bare_rollout], rounds)
+        ours, bare = interleaved_times([run_batched, bare_rollout], rounds)
+        if benchmark is not None:
+            benchmark.pedantic(run_batched, rounds=1, iterations=1)
         bare_rollout.close()
         physics = bare_rollout.physics_steps
-        return bare / ours, {"batched_physics_steps_per_s": physics / ours,
-                             "bare_rollout_physics_steps_per_s": physics / bare}  # fmt: skip
+        rates = {
+            "batched_physics_steps_per_s": physics / min(ours),
+            "bare_rollout_physics_steps_per_s": physics / min(bare),
+        }
+        return Ratio.of(ours, bare), rates
     finally:
         batched.close()
 
@@ -76,19 +84,19 @@ def _single() -> TaskEnv:
 
 
 def test_batched_env_against_bare_rollout(benchmark) -> None:
-    ratio, rates = measure_against_bare_rollout(10 if short() else 20, 3 if short() else 5)
-    benchmark.extra_info.update(rollout_ratio=ratio, **rates)
+    ratio, rates = measure_against_bare_rollout(
+        10 if short() else 20, 3 if short() else 5, benchmark
+    )
+    benchmark.extra_info.update(rollout_ratio=ratio.best, **rates)
     line = verdict("batched env against bare rollout", ratio, ROLLOUT_FLOOR, ROLLOUT_TARGET)
     print(f"\n{line}; {rates}")
-    benchmark.pedantic(lambda: None, rounds=1, iterations=1)
-    assert ratio >= ROLLOUT_FLOOR
+    assert ratio.best >= ROLLOUT_FLOOR
 
 
-def test_batched_env_against_async_vector_env(benchmark) -> None:
-    """Also times the bare rollout of the same physics (see :class:`BareRollout`) in the same
+def measure_against_async(steps: int, rounds: int, benchmark=None) -> tuple[Ratio, dict]:
+    """The batched environment against AsyncVectorEnv of the same copies (16 processes);
+    also times the bare rollout of the same physics (see :class:`BareRollout`) in the same
     rounds: its ratio to AsyncVectorEnv is the ceiling of any environment's ratio here."""
-    steps = 10 if short() else 20
-    rounds = 3 if short() else 5
     batched = BatchedTaskEnv(N, task="gait", object="cube", sim_options={"nthread": THREADS})
     asynchronous = gymnasium.vector.AsyncVectorEnv([_single] * N)
     try:
@@ -106,26 +114,32 @@ def test_batched_env_against_async_vector_env(benchmark) -> None:
             batched.reset(options={"state": bare_rollout.start})
             run(batched)
 
-        ours, theirs, bare = interleaved_bests(
+        ours, theirs, bare = interleaved_times(
             [run_batched, lambda: run(asynchronous), bare_rollout], rounds
         )
+        if benchmark is not None:
+            benchmark.pedantic(run_batched, rounds=1, iterations=1)
         bare_rollout.close()
         env_steps = N * steps
-        async_ratio, ceiling = theirs / ours, theirs / bare
-        benchmark.extra_info.update(
-            batched_env_steps_per_s=env_steps / ours,
-            async_env_steps_per_s=env_steps / theirs,
-            async_ratio=async_ratio,
-            bare_rollout_to_async_ratio=ceiling,
-        )
-        print(
-            f"\nbatched env (N={N}, {THREADS} threads) {env_steps / ours:,.0f} env steps/s; "
-            f"AsyncVectorEnv {env_steps / theirs:,.0f}/s; "
-            + verdict("against AsyncVectorEnv", async_ratio, ASYNC_FLOOR, ASYNC_TARGET)
-            + f"; ceiling: the bare rollout of the same physics is {ceiling:.2f}x AsyncVectorEnv"
-        )
-        benchmark.pedantic(run, args=(batched,), rounds=1, iterations=1)
-        assert async_ratio >= ASYNC_FLOOR
+        figures = {
+            "batched_env_steps_per_s": env_steps / min(ours),
+            "async_env_steps_per_s": env_steps / min(theirs),
+            "bare_rollout_to_async_ratio": min(theirs) / min(bare),
+        }
+        return Ratio.of(ours, theirs), figures
     finally:
         asynchronous.close()
         batched.close()
+
+
+def test_batched_env_against_async_vector_env(benchmark) -> None:
+    ratio, figures = measure_against_async(10 if short() else 20, 3 if short() else 5, benchmark)
+    benchmark.extra_info.update(async_ratio=ratio.best, **figures)
+    print(
+        f"\nbatched env (N={N}, {THREADS} threads) {figures['batched_env_steps_per_s']:,.0f} "
+        f"env steps/s; AsyncVectorEnv {figures['async_env_steps_per_s']:,.0f}/s; "
+        + verdict("against AsyncVectorEnv", ratio, ASYNC_FLOOR, ASYNC_TARGET)
+        + f"; ceiling: the bare rollout of the same physics is "
+        f"{figures['bare_rollout_to_async_ratio']:.2f}x AsyncVectorEnv"
+    )
+    assert ratio.best >= ASYNC_FLOOR

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from benchmarks.conftest import interleaved_best, short, verdict
+from benchmarks.conftest import Ratio, interleaved_times, short, verdict
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import EpisodeBatch, build_parts
 from rxr_bench.evalset import build_eval_set
@@ -34,7 +34,7 @@ class ActionLog:
         pass
 
 
-def measure(steps: int) -> tuple[float, dict[str, float]]:
+def measure(steps: int, rounds: int = 2, benchmark=None) -> tuple[Ratio, dict[str, float]]:
     torch.set_num_threads(1)
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     try:
@@ -63,16 +63,19 @@ def measure(steps: int) -> tuple[float, dict[str, float]]:
             for action in taken.actions:
                 batch.step(action)
 
-        best_eval, best_bare = interleaved_best(evaluation, bare, 2 if short() else 4)
-        return best_bare / best_eval, {"evaluation_s": best_eval, "bare_s": best_bare,
-                                       "steps": len(taken.actions)}  # fmt: skip
+        times_eval, times_bare = interleaved_times([evaluation, bare], rounds)
+        if benchmark is not None:
+            benchmark.pedantic(evaluation, rounds=1, iterations=1)
+        return Ratio.of(times_eval, times_bare), {
+            "evaluation_s": min(times_eval), "bare_s": min(times_bare),
+            "steps": len(taken.actions),
+        }  # fmt: skip
     finally:
         sim.close()
 
 
 def test_evaluation_episode_against_the_environment(benchmark) -> None:
-    ratio, figures = measure(20 if short() else 60)
-    benchmark.extra_info.update(ratio=ratio, **figures)
+    ratio, figures = measure(20 if short() else 60, 2 if short() else 4, benchmark)
+    benchmark.extra_info.update(ratio=ratio.best, **figures)
     print(f"\nevaluation episodes {figures}: {verdict('against env alone', ratio, FLOOR)}")
-    benchmark.pedantic(lambda: None, rounds=1, iterations=1)
-    assert ratio >= FLOOR
+    assert ratio.best >= FLOOR

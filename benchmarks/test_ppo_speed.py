@@ -9,7 +9,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.conftest import short, verdict
+from benchmarks.conftest import Ratio, interleaved_times, short, verdict
+from benchmarks.test_env_speed import BareRollout
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import BatchedTaskEnv, EpisodeBatch, TaskEnv, build_parts
 from rxr_bench.ppo import LEARNING_THREADS, ActorCritic, PPOConfig, PPOTrainer, torch_threads
@@ -26,7 +27,8 @@ N, ROLLOUT, EPOCHS, MINIBATCH = (
 ITERATIONS = 1 if short() else 2
 ROUNDS = 2 if short() else 3
 ENV_FLOOR, ENV_TARGET = 0.4, 0.5
-SB3_FLOOR, SB3_TARGET = 1.0, 2.0
+BARE_FLOOR = 0.3
+SB3_TARGET = 2.0
 """Issue 6 asks for 2x stable-baselines3; measured 1.4-2.0x (best of rounds), with the
 environment alone at 2.4-3.2x in the same runs: PPO spends ~78% of its time in the
 environment's step (whose physics costs more under the policy's noisy actions than under
@@ -62,6 +64,23 @@ def _env_alone() -> float:
     return N * ROLLOUT / elapsed
 
 
+def _bare_physics() -> float:
+    """Env steps/s of a bare ``mujoco.rollout`` of the physics of a rollout's worth of env
+    steps: a baseline that shares no code with the environment or the trainer."""
+    env = BatchedTaskEnv(N, task="gait", object="cube", sim_options={"nthread": 2})
+    try:
+        env.reset(seed=0)
+        actions = np.random.default_rng(0).uniform(-0.5, 0.5, (ROLLOUT, N, 15))
+        bare = BareRollout(env, actions.astype(np.float32))
+        started = time.perf_counter()
+        bare()
+        elapsed = time.perf_counter() - started
+        bare.close()
+    finally:
+        env.close()
+    return N * ROLLOUT / elapsed
+
+
 def _stable_baselines3(threads: int) -> float:
     from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
@@ -79,47 +98,63 @@ def _stable_baselines3(threads: int) -> float:
     return model.num_timesteps / elapsed
 
 
+def measure_training(rounds: int, with_sb3: bool = False) -> dict[str, object]:
+    """PPO training (collection + updates, env steps/s) against the batched environment
+    alone and against a bare rollout of the same amount of physics (both floors), and, with
+    ``with_sb3``, against stable-baselines3 (a target, printed: SB3 steps the same TaskEnv,
+    so an environment slowdown would hide in that ratio). Measured in turn, round by round,
+    so a load on the machine falls on all alike."""
+    torch.set_num_threads(1)  # collection, as in rxr-bench run
+    ours, env_alone, bare, sb3 = [], [], [], []
+    for _ in range(rounds):
+        env_alone.append(_env_alone())
+        bare.append(_bare_physics())
+        ours.append(_ours())
+        if with_sb3:
+            sb3.append(_stable_baselines3(LEARNING_THREADS))
+    result: dict[str, object] = {
+        "ppo_steps_per_s": max(ours), "env_steps_per_s": max(env_alone),
+        "bare_physics_env_steps_per_s": max(bare),
+        "to_env": Ratio.of_rates(ours, env_alone), "to_bare": Ratio.of_rates(ours, bare),
+    }  # fmt: skip
+    if with_sb3:
+        result.update(sb3_steps_per_s=max(sb3), to_sb3=Ratio.of_rates(ours, sb3))
+    return result
+
+
 def test_ppo_training_speed(benchmark) -> None:
     """Ours collects with one torch thread beside the simulator's two and updates with
-    LEARNING_THREADS; stable-baselines3 learns with LEARNING_THREADS torch threads, the same
-    cores (with one thread it measured the same: 560 and 567 against 602 and 553 steps/s).
-    The three are measured in turn, best of each over the rounds, so a load on the machine
-    falls on all alike. Also prints the ceiling of the SB3 ratio: the batched environment
-    alone against SB3, what a PPO costing nothing beyond its environment steps would reach."""
-    torch.set_num_threads(1)  # collection, as in rxr-bench run
-    env_alone = ours = sb3 = 0.0
-    for _ in range(ROUNDS):
-        env_alone = max(env_alone, _env_alone())
-        ours = max(ours, _ours())
-        sb3 = max(sb3, _stable_baselines3(LEARNING_THREADS))
-    benchmark.extra_info.update(
-        ppo_steps_per_s=ours, env_steps_per_s=env_alone, sb3_steps_per_s=sb3,
-        ratio_to_env=ours / env_alone, ratio_to_sb3=ours / sb3, env_to_sb3=env_alone / sb3,
-    )  # fmt: skip
-    print(
-        f"\nPPO (collection + updates) {ours:,.0f} env steps/s; batched env alone "
-        f"{env_alone:,.0f}/s: "
-        + verdict("against env alone", ours / env_alone, ENV_FLOOR, ENV_TARGET)
-        + "; "
-        + f"stable-baselines3 PPO {sb3:,.0f}/s: "
-        + verdict("against stable-baselines3", ours / sb3, SB3_FLOOR, SB3_TARGET)
-        + f"; ceiling: the batched env alone is {env_alone / sb3:.2f}x stable-baselines3"
+    LEARNING_THREADS; stable-baselines3 (full mode only) learns with LEARNING_THREADS torch
+    threads, the same cores."""
+    figures = measure_training(ROUNDS, with_sb3=not short())
+    to_env, to_bare = figures["to_env"], figures["to_bare"]
+    assert isinstance(to_env, Ratio) and isinstance(to_bare, Ratio)
+    line = (
+        f"\nPPO (collection + updates) {figures['ppo_steps_per_s']:,.0f} env steps/s; batched "
+        f"env alone {figures['env_steps_per_s']:,.0f}/s: "
+        + verdict("against env alone", to_env, ENV_FLOOR, ENV_TARGET)
+        + f"; bare physics {figures['bare_physics_env_steps_per_s']:,.0f}/s: "
+        + verdict("against bare physics", to_bare, BARE_FLOOR)
     )
-    benchmark.pedantic(lambda: None, rounds=1, iterations=1)
-    assert ours / env_alone >= ENV_FLOOR
-    assert ours / sb3 >= SB3_FLOOR
+    if "to_sb3" in figures:
+        line += f"; stable-baselines3 PPO {figures['sb3_steps_per_s']:,.0f}/s: " + verdict(
+            "against stable-baselines3 (not asserted)", figures["to_sb3"], 0, SB3_TARGET
+        )
+    print(line)
+    benchmark.extra_info.update({k: float(v) for k, v in figures.items()})  # type: ignore[arg-type]
+    benchmark.pedantic(_ours, rounds=1, iterations=1)
+    assert to_env.best >= ENV_FLOOR
+    assert to_bare.best >= BARE_FLOOR
 
 
 UPDATE_FLOOR = 0.3
 
 
-def measure_update(rounds: int) -> tuple[float, dict[str, float]]:
+def measure_update(rounds: int, benchmark=None) -> tuple[Ratio, dict[str, float]]:
     """One PPO update (GAE, epochs of clipped-loss minibatches, norm update) against the
     same number of plain-torch minibatch steps on the same networks (forward both nets,
     a squared loss, backward, clip, Adam): the irreducible compute."""
     from torchrl.data import LazyTensorStorage, ReplayBuffer, SamplerWithoutReplacement
-
-    from benchmarks.conftest import interleaved_best
 
     torch.set_num_threads(1)
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
@@ -161,16 +196,18 @@ def measure_update(rounds: int) -> tuple[float, dict[str, float]]:
                     torch.nn.utils.clip_grad_norm_(params, 1.0)
                     optimizer.step()
 
-        best_ours, best_bare = interleaved_best(ours, bare, rounds)
-        return best_bare / best_ours, {"update_s": best_ours, "bare_s": best_bare,
-                                       "minibatch_steps": steps}  # fmt: skip
+        times_ours, times_bare = interleaved_times([ours, bare], rounds)
+        if benchmark is not None:
+            benchmark.pedantic(ours, rounds=1, iterations=1)
+        return Ratio.of(times_ours, times_bare), {
+            "update_s": min(times_ours), "bare_s": min(times_bare), "minibatch_steps": steps,
+        }  # fmt: skip
     finally:
         sim.close()
 
 
 def test_one_ppo_update(benchmark) -> None:
-    ratio, figures = measure_update(2 if short() else 5)
-    benchmark.extra_info.update(ratio=ratio, **figures)
+    ratio, figures = measure_update(2 if short() else 5, benchmark)
+    benchmark.extra_info.update(ratio=ratio.best, **figures)
     print(f"\none PPO update {figures}: {verdict('against plain torch', ratio, UPDATE_FLOOR)}")
-    benchmark.pedantic(lambda: None, rounds=1, iterations=1)
-    assert ratio >= UPDATE_FLOOR
+    assert ratio.best >= UPDATE_FLOOR

@@ -9,11 +9,9 @@ what exactness costs on this engine.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
-from benchmarks.conftest import short, verdict
+from benchmarks.conftest import Ratio, interleaved_times, short, verdict
 from rxr_bench.build import build_simulator
 from rxr_bench.plugins import get_registry
 
@@ -34,30 +32,32 @@ def _bare(world, steps: int, setpoint: np.ndarray) -> None:
         p.stepSimulation(physicsClientId=cid)
 
 
-def test_pybullet_batched_step_against_bare_physics(benchmark) -> None:
+def measure(rounds: int, benchmark=None) -> tuple[Ratio, dict[str, float]]:
     sim = build_simulator(get_registry(), "pybullet", "cube")
     try:
         states = np.repeat(sim.initial_state()[None], BATCH, axis=0)
         setpoint = sim.readout(states).setpoint[0]
         targets = np.repeat(setpoint[None, None], BATCH, axis=0)
         steps = BATCH * sim.hand.substeps
-        best_ours = best_bare = float("inf")
-        for _ in range(2 if short() else 5):
-            started = time.perf_counter()
-            sim.step(states, targets)
-            best_ours = min(best_ours, time.perf_counter() - started)
+
+        def bare() -> None:
             sim.world.set_state(states[0])
-            started = time.perf_counter()
             _bare(sim.world, steps, setpoint)
-            best_bare = min(best_bare, time.perf_counter() - started)
-        ratio = best_bare / best_ours
-        benchmark.extra_info.update(ours_steps_per_s=steps / best_ours,
-                                    bare_steps_per_s=steps / best_bare, ratio=ratio)  # fmt: skip
-        print(
-            f"\npybullet step: {steps / best_ours:,.0f} physics steps/s, bare physics "
-            f"{steps / best_bare:,.0f}/s: {verdict('against bare physics', ratio, FLOOR)}"
-        )
-        benchmark.pedantic(sim.step, args=(states, targets), rounds=1, iterations=1)
-        assert ratio >= FLOOR
+
+        ours, theirs = interleaved_times([lambda: sim.step(states, targets), bare], rounds)
+        if benchmark is not None:
+            benchmark.pedantic(sim.step, args=(states, targets), rounds=1, iterations=1)
+        return Ratio.of(ours, theirs), {"ours_steps_per_s": steps / min(ours),
+                                        "bare_steps_per_s": steps / min(theirs)}  # fmt: skip
     finally:
         sim.close()
+
+
+def test_pybullet_batched_step_against_bare_physics(benchmark) -> None:
+    ratio, figures = measure(2 if short() else 5, benchmark)
+    benchmark.extra_info.update(ratio=ratio.best, **figures)
+    print(
+        f"\npybullet step: {figures['ours_steps_per_s']:,.0f} physics steps/s, bare physics "
+        f"{figures['bare_steps_per_s']:,.0f}/s: {verdict('against bare physics', ratio, FLOOR)}"
+    )
+    assert ratio.best >= FLOOR

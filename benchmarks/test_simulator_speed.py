@@ -15,7 +15,7 @@ import mujoco
 import mujoco.rollout
 import numpy as np
 
-from benchmarks.conftest import interleaved_best, short, verdict
+from benchmarks.conftest import Ratio, interleaved_best, interleaved_times, short, verdict
 from rxr_bench.build import build_simulator
 from rxr_bench.plugins import get_registry
 
@@ -25,7 +25,9 @@ FLOOR, TARGET = 0.75, 0.9
 cores busy with other work."""
 
 
-def test_mujoco_batched_step_keeps_up_with_bare_rollout(benchmark) -> None:
+def measure(rounds: int, benchmark=None) -> tuple[Ratio, dict[str, float]]:
+    """One control period of the backend's batched step against the bare rollout of the same
+    physics (the floor's ratio), and ten periods against one continuous rollout (printed)."""
     sim = build_simulator(get_registry(), "mujoco", "U", options={"nthread": THREADS})
     pool = mujoco.rollout.Rollout(nthread=THREADS)
     try:
@@ -38,31 +40,36 @@ def test_mujoco_batched_step_keeps_up_with_bare_rollout(benchmark) -> None:
         n = sim.hand.substeps
         one_period = np.repeat(targets[:, :1], n, axis=1)
         zeros = np.zeros((BATCH, sim.model.nv))
-        ours, bare = interleaved_best(
-            lambda: sim.step(states, targets[:, :1]),
-            lambda: pool.rollout(sim.model, datas, initial, one_period, initial_warmstart=zeros),
-            rounds=5 if short() else 15,
-        )
+        ours, bare = interleaved_times(
+            [lambda: sim.step(states, targets[:, :1]),
+             lambda: pool.rollout(sim.model, datas, initial, one_period, initial_warmstart=zeros)],
+            rounds,
+        )  # fmt: skip
         steps = BATCH * n
-        ratio = bare / ours
         control = np.repeat(targets, n, axis=1)
         many, continuous = interleaved_best(
             lambda: sim.step(states, targets),
             lambda: pool.rollout(sim.model, datas, initial, control),
-            rounds=3 if short() else 9,
+            rounds=max(3, rounds // 2),
         )
-        long_ratio = continuous / many
-        benchmark.extra_info.update(
-            ours_steps_per_s=steps / ours, bare_steps_per_s=steps / bare, ratio=ratio,
-            multi_period_ratio=long_ratio,
-        )  # fmt: skip
-        print(
-            f"\nmujoco step, one period: {steps / ours:,.0f} physics steps/s, bare rollout "
-            f"{steps / bare:,.0f}/s: {verdict('one period', ratio, FLOOR, TARGET)}; "
-            f"{PERIODS} periods against one continuous rollout: ratio {long_ratio:.3f}"
-        )
-        benchmark.pedantic(sim.step, args=(states, targets), rounds=3, iterations=1)
-        assert ratio >= FLOOR
+        if benchmark is not None:
+            benchmark.pedantic(sim.step, args=(states, targets), rounds=3, iterations=1)
+        return Ratio.of(ours, bare), {
+            "ours_steps_per_s": steps / min(ours), "bare_steps_per_s": steps / min(bare),
+            "multi_period_ratio": continuous / many,
+        }  # fmt: skip
     finally:
         pool.close()
         sim.close()
+
+
+def test_mujoco_batched_step_keeps_up_with_bare_rollout(benchmark) -> None:
+    ratio, figures = measure(5 if short() else 15, benchmark)
+    benchmark.extra_info.update(ratio=ratio.best, **figures)
+    print(
+        f"\nmujoco step, one period: {figures['ours_steps_per_s']:,.0f} physics steps/s, bare "
+        f"rollout {figures['bare_steps_per_s']:,.0f}/s: "
+        f"{verdict('one period', ratio, FLOOR, TARGET)}; {PERIODS} periods against one "
+        f"continuous rollout: ratio {figures['multi_period_ratio']:.3f}"
+    )
+    assert ratio.best >= FLOOR

@@ -1,39 +1,99 @@
-"""The speed benchmarks can fail: slowing a hot path on purpose drops its ratio below the
-floor (the benchmarks themselves run in CI, in short mode, after the tests)."""
+"""The speed benchmarks can fail: for every ratio a benchmark asserts, slowing the hot path
+it measures on purpose drops the ratio below its floor. (The benchmarks themselves run in
+CI, in short mode, after the tests; these run each measurement once, at its smallest.)"""
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
-import pytest
-
-from benchmarks import test_env_speed, test_evaluation_speed
-from rxr_bench.envs import EpisodeBatch
-
-
-def test_a_slower_environment_step_fails_its_benchmark(monkeypatch: pytest.MonkeyPatch) -> None:
-    ratio, _ = test_env_speed.measure_against_bare_rollout(steps=5, rounds=2)
-    original = EpisodeBatch.step
-
-    def slow_step(self, actions):
-        time.sleep(0.05)  # ~5x a 16-copy step: clear of the ratio's run-to-run spread
-        return original(self, actions)
-
-    monkeypatch.setattr(EpisodeBatch, "step", slow_step)
-    slowed, _ = test_env_speed.measure_against_bare_rollout(steps=5, rounds=2)
-    assert slowed < 0.6 * ratio
-    assert slowed < test_env_speed.ROLLOUT_FLOOR
+from benchmarks import (
+    test_env_speed,
+    test_evaluation_speed,
+    test_ppo_speed,
+    test_pybullet_speed,
+    test_simulator_speed,
+    test_tree_speed,
+)
+from rxr_bench.envs import BatchedTaskEnv, EpisodeBatch
+from rxr_bench.ppo import PPOTrainer
+from rxr_bench.tree.grrt import Grower
 
 
-def test_a_slower_evaluation_fails_its_benchmark(monkeypatch: pytest.MonkeyPatch) -> None:
+def slowed(owner: object, name: str, seconds: float) -> Callable[..., object]:
+    """``owner.name`` with a sleep of ``seconds`` before every call."""
+    original = getattr(owner, name)
+
+    def slow(*args: object, **kwargs: object) -> object:
+        time.sleep(seconds)
+        return original(*args, **kwargs)
+
+    return slow
+
+
+def test_a_slower_environment_step_fails_the_bare_rollout_floor(monkeypatch) -> None:
+    monkeypatch.setattr(EpisodeBatch, "step", slowed(EpisodeBatch, "step", 0.05))
+    ratio, _ = test_env_speed.measure_against_bare_rollout(steps=5, rounds=1)
+    assert ratio.best < test_env_speed.ROLLOUT_FLOOR
+
+
+def test_a_slower_vector_env_fails_the_async_vector_env_floor(monkeypatch) -> None:
+    # BatchedTaskEnv.step is ours alone: AsyncVectorEnv's workers step TaskEnv.
+    monkeypatch.setattr(BatchedTaskEnv, "step", slowed(BatchedTaskEnv, "step", 0.05))
+    ratio, _ = test_env_speed.measure_against_async(steps=5, rounds=1)
+    assert ratio.best < test_env_speed.ASYNC_FLOOR
+
+
+def test_a_slower_evaluation_fails_its_floor(monkeypatch) -> None:
     import rxr_bench.protocols as protocols
 
-    original = protocols.EpisodeBatch.observe
+    # observe() is evaluation's alone: the baseline steps the batch without observing.
+    monkeypatch.setattr(protocols.EpisodeBatch, "observe",
+                        slowed(protocols.EpisodeBatch, "observe", 0.02))  # fmt: skip
+    ratio, _ = test_evaluation_speed.measure(steps=10, rounds=1)
+    assert ratio.best < test_evaluation_speed.FLOOR
 
-    def slow_observe(self):
-        time.sleep(0.02)
-        return original(self)
 
-    monkeypatch.setattr(protocols.EpisodeBatch, "observe", slow_observe)
-    slowed, _ = test_evaluation_speed.measure(steps=10)
-    assert slowed < test_evaluation_speed.FLOOR
+def test_slower_ppo_updates_fail_the_env_alone_floor(monkeypatch) -> None:
+    monkeypatch.setattr(test_ppo_speed, "ITERATIONS", 1)
+    monkeypatch.setattr(PPOTrainer, "update", slowed(PPOTrainer, "update", 2.0))
+    figures = test_ppo_speed.measure_training(rounds=1)
+    assert figures["to_env"].best < test_ppo_speed.ENV_FLOOR  # type: ignore[union-attr]
+
+
+def test_a_slower_environment_fails_the_ppo_bare_physics_floor(monkeypatch) -> None:
+    # the environment slowed inside training only: the bare rollout shares none of it
+    monkeypatch.setattr(test_ppo_speed, "ITERATIONS", 1)
+    monkeypatch.setattr(test_ppo_speed, "_env_alone", lambda: 1.0)  # not under test here
+    monkeypatch.setattr(EpisodeBatch, "step", slowed(EpisodeBatch, "step", 0.02))
+    figures = test_ppo_speed.measure_training(rounds=1)
+    assert figures["to_bare"].best < test_ppo_speed.BARE_FLOOR  # type: ignore[union-attr]
+
+
+def test_a_slower_update_fails_the_plain_torch_floor(monkeypatch) -> None:
+    monkeypatch.setattr(PPOTrainer, "_update", slowed(PPOTrainer, "_update", 0.5))
+    ratio, _ = test_ppo_speed.measure_update(rounds=1)
+    assert ratio.best < test_ppo_speed.UPDATE_FLOOR
+
+
+def test_a_slower_mujoco_step_fails_its_floor(monkeypatch) -> None:
+    from rxr_bench_plugins.simulators import mujoco_backend
+
+    monkeypatch.setattr(mujoco_backend, "setpoint_profile",
+                        slowed(mujoco_backend, "setpoint_profile", 0.01))  # fmt: skip
+    ratio, _ = test_simulator_speed.measure(rounds=2)
+    assert ratio.best < test_simulator_speed.FLOOR
+
+
+def test_a_slower_pybullet_step_fails_its_floor(monkeypatch) -> None:
+    from rxr_bench_plugins.simulators.pybullet_backend import PybulletSimulator
+
+    monkeypatch.setattr(PybulletSimulator, "_step", slowed(PybulletSimulator, "_step", 0.05))
+    ratio, _ = test_pybullet_speed.measure(rounds=1)
+    assert ratio.best < test_pybullet_speed.FLOOR
+
+
+def test_a_slower_expansion_fails_the_grrt_physics_floor(monkeypatch) -> None:
+    monkeypatch.setattr(Grower, "expand", slowed(Grower, "expand", 0.02))
+    ratio, _ = test_tree_speed.measure_against_physics(rounds=1)
+    assert ratio.best < test_tree_speed.PHYSICS_FLOOR

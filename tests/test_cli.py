@@ -210,15 +210,21 @@ def test_check_sim_exits_1_when_a_check_fails(cli: CliRunner, heavy_site: Path) 
     assert "  FAIL  grasp_holds" in failing.stdout and "PASS  kinematics" in failing.stdout
 
 
-@pytest.mark.parametrize("command", ["plugins", "run"])
-def test_help_documents_every_option(cli: CliRunner, command: str) -> None:
-    result = cli(command, "--help")
-    assert result.returncode == 0
+def test_every_option_of_every_command_is_documented() -> None:
+    """The README or docs/ names every option of every command (help text alone is not
+    documentation a user finds before installing)."""
     from rxr_bench.cli import build_parser
 
+    root = Path(__file__).resolve().parent.parent
+    text = (root / "README.md").read_text() + "".join(
+        p.read_text() for p in sorted((root / "docs").glob("*.md"))
+    )
     subparsers = build_parser()._subparsers._group_actions[0].choices  # type: ignore[union-attr]
-    for action in subparsers[command]._actions:
-        for option in action.option_strings:
-            assert option in result.stdout
-        if action.option_strings and action.help is not None:
-            assert action.help.split("(")[0].strip()[:20] in " ".join(result.stdout.split())
+    undocumented = [
+        f"{command} {option}"
+        for command, parser in subparsers.items()
+        for action in parser._actions
+        for option in action.option_strings
+        if option.startswith("--") and option != "--help" and option not in text
+    ]
+    assert not undocumented, f"options missing from README.md and docs/: {undocumented}"
