@@ -19,7 +19,9 @@ its last iteration with no lost or duplicated rows, and reaches the same end.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import fcntl
 import inspect
 import io
 import json
@@ -28,6 +30,7 @@ import platform
 import subprocess
 import sys
 import time
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -256,7 +259,28 @@ class Run:
             sim.close()
 
     # -- the stages ----------------------------------------------------------------------
+    @contextlib.contextmanager
+    def exclusive(self) -> Iterator[None]:
+        """Hold the run directory's lock: a second process (a ``--resume`` while the run is
+        still going, a sweep retry) is refused instead of writing the same files."""
+        with (self.directory / ".lock").open("a+") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                raise UsageError(
+                    f"{self.directory} is in use by another rxr-bench process; wait for it "
+                    "to finish or stop it, then --resume"
+                ) from None
+            try:
+                yield
+            finally:
+                fcntl.flock(handle, fcntl.LOCK_UN)
+
     def execute(self) -> dict[str, Any]:
+        with self.exclusive():
+            return self._execute()
+
+    def _execute(self) -> dict[str, Any]:
         config = self.config()
         request = RunRequest(**config["request"])
         budget = Budget(**config["budget"])

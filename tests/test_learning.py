@@ -256,7 +256,13 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
         except (OSError, RuntimeError, EOFError):
             steps = 0  # not written yet
         if steps >= 2048:
+            process.send_signal(signal.SIGSTOP)  # frozen, still holding the directory
+            busy = subprocess.run(
+                [str(SCRIPTS / "rxr-bench"), "run", "--resume", str(killed), "--no-progress"],
+                env=env, capture_output=True, text=True, timeout=120,
+            )  # fmt: skip
             process.send_signal(signal.SIGKILL)
+            assert busy.returncode == 2 and "is in use by another rxr-bench process" in busy.stderr
             break
         time.sleep(0.05)
     process.wait()
