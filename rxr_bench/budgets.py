@@ -29,7 +29,9 @@ states that hold a whole episode (rxr_tree v2), version 2's sizes would leave ab
 demonstrations (the distinct states on the cube tree's 300 path nodes) and fewer than 300
 resets; version 3 gives 662 demonstrations and 1,931 resets on the cube, and the
 whole-episode checks fit in the main job's 20 minutes with the smaller evaluation tree (119
-of its 199 path nodes hold, for the 32 evaluation episodes).
+of its 199 path nodes hold, for the 32 evaluation episodes). 3 (``smoke``): revolutions
+trials of 10 s (``trial_seconds``; every other budget keeps the protocol's 60 s), so the
+test suite's PyBullet runs evaluate in seconds.
 """
 
 from __future__ import annotations
@@ -71,6 +73,9 @@ class Budget:
     gc_anneal_steps: int
     """Gravity curriculum length (paper: 50M)."""
     sgs_pool: int
+    trial_seconds: int = 60
+    """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
+    hand: until the object falls; 60 s caps it). Only ``smoke`` shortens it."""
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -78,10 +83,10 @@ class Budget:
 
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget(
-        name="smoke", version="2", tree_nodes=40, reset_nodes=20, kmax=8,
+        name="smoke", version="3", tree_nodes=40, reset_nodes=20, kmax=8,
         train_steps=3072, num_envs=8, rollout_steps=64, ppo_epochs=2, minibatch=256,
         bc_epochs=30, critic_steps=1024, eval_episodes=10, eval_tree_nodes=60, seeds=1,
-        gc_anneal_steps=2048, sgs_pool=16,
+        gc_anneal_steps=2048, sgs_pool=16, trial_seconds=10,
     ),
     "mini": Budget(
         name="mini", version="1", tree_nodes=1500, reset_nodes=300, kmax=16,

@@ -419,8 +419,10 @@ class Run:
             bar.close()
 
 
-def load_protocols(task: str) -> list[Protocol]:
-    """Every registered protocol that applies to ``task``, built with its defaults."""
+def load_protocols(task: str, budget: Budget | None = None) -> list[Protocol]:
+    """Every registered protocol that applies to ``task``, built with its defaults, and the
+    options the budget sizes (``trial_seconds``) where the protocol declares them."""
+    sized = {} if budget is None else {"trial_seconds": float(budget.trial_seconds)}
     protocols = []
     for entry in get_registry().entries("protocol"):
         spec = entry.spec
@@ -428,7 +430,9 @@ def load_protocols(task: str) -> list[Protocol]:
             continue
         if not spec.built:
             continue
-        protocol = spec.load_factory()(**spec.defaults())
+        defaults = spec.defaults()
+        options = {**defaults, **{k: v for k, v in sized.items() if k in defaults}}
+        protocol = spec.load_factory()(**options)
         if not isinstance(protocol, Protocol):
             raise RxrBenchError(
                 f"protocol '{spec.name}' factory returned {type(protocol).__name__}"
@@ -462,7 +466,7 @@ def evaluate_policy(
     """Every applicable protocol (or ``only`` that one) on the task's evaluation set, with
     ``policy`` (for a trained net, :func:`deterministic`: then a function of the weights and
     the evaluation set alone, the run's seed playing no part)."""
-    protocols = load_protocols(request.task)
+    protocols = load_protocols(request.task, budget)
     if only is not None:
         names = [p.name for p in protocols]
         if only not in names:

@@ -324,7 +324,7 @@ def test_run_usage_errors_exit_2(cli: CliRunner, tmp_path: Path) -> None:
         assert bad_ppo.returncode == 2 and message in bad_ppo.stderr, bad_ppo.stderr
         assert len(bad_ppo.stderr.strip().splitlines()) == 1
     resume_with_ppo = cli("run", "--resume", str(tmp_path / "taken"), "--ppo", "gamma=0.9")
-    assert resume_with_ppo.returncode == 2 and "give nothing else" in resume_with_ppo.stderr
+    assert resume_with_ppo.returncode == 2 and "drop --ppo" in resume_with_ppo.stderr
 
 
 def test_ppo_overrides_are_recorded_and_used(tmp_path: Path) -> None:
