@@ -11,16 +11,15 @@ from benchmarks.conftest import Ratio, interleaved_times, short, verdict
 from rxr_bench.envs import BatchedTaskEnv, TaskEnv
 
 N, THREADS = 16, 2
-ASYNC_FLOOR, ASYNC_TARGET = 1.0, 3.0
-"""Issue 4 asks for 3x AsyncVectorEnv; measured 2.2-3.2x on this 2-core machine, with the
-bare rollout of the same physics (no environment around it at all) at 3.4-4.5x in the same
-runs: physics is most of a step, so 3x needs an environment within 12-33% of bare physics,
-and stepping one control period per call alone costs ~15% (the one-period benchmark's "10
-periods against one continuous rollout"). 1.3-1.6x with both cores busy with other work
-(its 16 processes take a larger share of a loaded machine); the floor, "never slower than
-AsyncVectorEnv", catches a real slowdown."""
-ROLLOUT_FLOOR, ROLLOUT_TARGET = 0.5, 0.7
-"""Issue 4 asks for 0.7 of a bare rollout; measured 0.59-0.80 (0.70 with both cores busy)."""
+ASYNC_FLOOR, ASYNC_TARGET = 1.6, 3.0
+"""Issue 4 asks for 3x AsyncVectorEnv. Short mode (CI), three runs on this 2-core machine:
+best 2.18-2.37x (rounds 2.04-2.69), with the bare rollout of the same physics (no
+environment around it at all) at 2.74-3.07x in the same runs: physics is most of a step,
+so 3x needs an environment within 12-33% of bare physics, and stepping one control period
+per call alone costs ~15%. The floor is 0.75 of the lowest best."""
+ROLLOUT_FLOOR, ROLLOUT_TARGET = 0.58, 0.7
+"""Issue 4 asks for 0.7 of a bare rollout. Short mode (CI), three runs: best 0.77-0.81
+(rounds 0.67-0.90); the floor is 0.75 of the lowest best."""
 
 
 class BareRollout:

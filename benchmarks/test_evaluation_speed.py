@@ -18,7 +18,8 @@ from rxr_bench.evalset import build_eval_set
 from rxr_bench.ppo import ActorCritic, PPOConfig
 from rxr_bench.protocols import EpisodePlan, run_episodes
 
-FLOOR = 0.6
+FLOOR = 0.65
+"""Short mode (CI), three runs: best 0.86-0.91 (rounds 0.83-0.94); 0.75 of the lowest best."""
 
 
 class ActionLog:

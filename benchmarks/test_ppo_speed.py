@@ -26,8 +26,11 @@ N, ROLLOUT, EPOCHS, MINIBATCH = (
 )
 ITERATIONS = 1 if short() else 2
 ROUNDS = 2 if short() else 3
-ENV_FLOOR, ENV_TARGET = 0.4, 0.5
-BARE_FLOOR = 0.3
+ENV_FLOOR, ENV_TARGET = 0.52, 0.5
+"""Short mode (CI), three runs: best 0.69-0.72 (rounds 0.66-0.77); 0.75 of the lowest best."""
+BARE_FLOOR = 0.37
+"""Against a bare rollout of the same amount of physics (shares no code with the trainer or
+the environment). Short mode (CI), three runs: best 0.49-0.52 (rounds 0.47-0.52)."""
 SB3_TARGET = 2.0
 """Issue 6 asks for 2x stable-baselines3; measured 1.4-2.0x (best of rounds), with the
 environment alone at 2.4-3.2x in the same runs: PPO spends ~78% of its time in the
@@ -147,7 +150,8 @@ def test_ppo_training_speed(benchmark) -> None:
     assert to_bare.best >= BARE_FLOOR
 
 
-UPDATE_FLOOR = 0.3
+UPDATE_FLOOR = 0.5
+"""Short mode (CI), three runs: best 0.67-0.70 (rounds 0.66-0.72); 0.75 of the lowest best."""
 
 
 def measure_update(rounds: int, benchmark=None) -> tuple[Ratio, dict[str, float]]:

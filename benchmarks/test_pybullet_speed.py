@@ -16,7 +16,8 @@ from rxr_bench.build import build_simulator
 from rxr_bench.plugins import get_registry
 
 BATCH = 4
-FLOOR = 0.5
+FLOOR = 0.69
+"""Short mode (CI), three runs: best 0.93-0.95 (rounds 0.91-0.95); 0.75 of the lowest best."""
 
 
 def _bare(world, steps: int, setpoint: np.ndarray) -> None:

@@ -21,8 +21,8 @@ from rxr_bench.plugins import get_registry
 
 BATCH, PERIODS, THREADS = 16, 10, 2
 FLOOR, TARGET = 0.75, 0.9
-"""The simulator issue asks for 0.9 of a bare rollout; measured 0.98 quiet, 0.90 with both
-cores busy with other work."""
+"""The simulator issue asks for 0.9 of a bare rollout. Short mode (CI), three runs: best
+0.96-1.01 (rounds 0.93-1.22); the floor is 0.78 of the lowest best."""
 
 
 def measure(rounds: int, benchmark=None) -> tuple[Ratio, dict[str, float]]:

@@ -16,9 +16,9 @@ from rxr_bench.tree.grrt import Grower, TreeParams
 
 NODES = 4 if short() else 8
 THREADS = 2
-PHYSICS_FLOOR = 0.45
-"""Growth's share of time in bare physics: measured 0.58-0.62 in short mode (CI), 0.60
-with the full mode's eight nodes."""
+PHYSICS_FLOOR = 0.6
+"""Growth against the bare physics it runs. Short mode (CI), three runs: best 0.81-0.98
+(rounds 0.78-0.98); 0.75 of the lowest best."""
 LITERAL_TARGET = 5.0
 """The G-RRT issue asks for 5x the literal Alg. 1; measured x6.7-7.3 quiet, x4.2 in short mode
 with both cores busy. Printed in full mode, not asserted: both modes run the same

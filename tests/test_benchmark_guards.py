@@ -56,7 +56,7 @@ def test_a_slower_evaluation_fails_its_floor(monkeypatch) -> None:
 
 def test_slower_ppo_updates_fail_the_env_alone_floor(monkeypatch) -> None:
     monkeypatch.setattr(test_ppo_speed, "ITERATIONS", 1)
-    monkeypatch.setattr(PPOTrainer, "update", slowed(PPOTrainer, "update", 2.0))
+    monkeypatch.setattr(PPOTrainer, "update", slowed(PPOTrainer, "update", 3.0))
     figures = test_ppo_speed.measure_training(rounds=1)
     assert figures["to_env"].best < test_ppo_speed.ENV_FLOOR  # type: ignore[union-attr]
 
@@ -94,6 +94,6 @@ def test_a_slower_pybullet_step_fails_its_floor(monkeypatch) -> None:
 
 
 def test_a_slower_expansion_fails_the_grrt_physics_floor(monkeypatch) -> None:
-    monkeypatch.setattr(Grower, "expand", slowed(Grower, "expand", 0.02))
+    monkeypatch.setattr(Grower, "expand", slowed(Grower, "expand", 0.05))
     ratio, _ = test_tree_speed.measure_against_physics(rounds=1)
     assert ratio.best < test_tree_speed.PHYSICS_FLOOR
