@@ -116,7 +116,9 @@ def test_evaluation_depends_on_the_weights_alone(parts, monkeypatch) -> None:
     assert a == b
     assert set(a["protocols"]) == {"returns", "revolutions"}
     revolutions = a["protocols"]["revolutions"]
-    assert revolutions["episodes"] == 10 and revolutions["horizon"] == 600
+    # ten trials, of the budget's trial length (smoke: 10 s, 100 control periods)
+    assert revolutions["episodes"] == 10 and revolutions["horizon"] == 100
+    assert budget.trial_seconds == 10 and get_budget("small").trial_seconds == 60
     torch.manual_seed(4)
     other = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15,
                                PPOConfig())  # fmt: skip

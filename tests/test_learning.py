@@ -104,7 +104,7 @@ def test_leaderboard_over_the_smoke_runs(
         "gait · revolutions · median_revolutions",
     ]
     for block in blocks:
-        assert "budget smoke v2" in block
+        assert "budget smoke v3" in block
         lines = [line for line in block.splitlines() if line.startswith("|")]
         assert lines[0] == "| " + " | ".join(["category", "object", "simulator", *methods,
                                                "commit"]) + " |"  # fmt: skip
