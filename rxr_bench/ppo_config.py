@@ -56,8 +56,9 @@ class PPOConfig:
     evaluation episodes against 44 % (row F)."""
     action_penalty: float = 0.0
     """Training-only shaping: each step's reward less this times the mean squared action
-    (the action clipped to the action space); evaluations score the task's reward. Not
-    measured yet."""
+    (the action clipped to the action space); evaluations score the task's reward. A/B
+    (docs/learning.md row N): 0.5 on rxr, seed 0, -12.2 / drop 0.34 against -8.4 / 0.44;
+    off until more seeds say otherwise."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
     0.4 (the real hand's 0.6 rad/s) was worse (row D)."""
