@@ -57,8 +57,8 @@ class PPOConfig:
     action_penalty: float = 0.0
     """Training-only shaping: each step's reward less this times the mean squared action
     (the action clipped to the action space); evaluations score the task's reward. A/B
-    (docs/learning.md row N): 0.5 on rxr, seed 0, -12.2 / drop 0.34 against -8.4 / 0.44;
-    off until more seeds say otherwise."""
+    (docs/learning.md rows N, O): on rxr, seed 0, 0.5 gave -12.2 / drop 0.34 and 2.0 gave
+    -30.8 / 0.91, against -8.4 / 0.44 without: off."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
     0.4 (the real hand's 0.6 rad/s) was worse (row D)."""
