@@ -44,13 +44,8 @@ def interleaved_best(
     subject: Callable[[], object], baseline: Callable[[], object], rounds: int = 9
 ) -> tuple[float, float]:
     """Best wall time of each over ``rounds`` alternating runs (after one warm-up each)."""
-    best_subject, best_baseline = interleaved_bests([subject, baseline], rounds)
-    return best_subject, best_baseline
-
-
-def interleaved_bests(functions: list[Callable[[], object]], rounds: int = 9) -> list[float]:
-    """Best wall time of each function over :func:`interleaved_times`' rounds."""
-    return [min(times) for times in interleaved_times(functions, rounds)]
+    subject_times, baseline_times = interleaved_times([subject, baseline], rounds)
+    return min(subject_times), min(baseline_times)
 
 
 @dataclass(frozen=True)

@@ -1,4 +1,5 @@
-"""Reading a run's checkpoint: ``weights_only``, and a damaged file is a one-line error.
+"""A run's checkpoint: reading it (``weights_only``; a damaged file is a one-line error) and
+the numpy <-> tensor conversion that lets environment state load under ``weights_only``.
 
 A checkpoint cut short (a full disk, a copy interrupted) or written by something else must
 not end a ``--resume`` or an ``evaluate`` in a PyTorch traceback: :func:`read_checkpoint`
@@ -12,6 +13,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from rxr_bench.errors import RxrBenchError
@@ -54,3 +56,27 @@ def read_checkpoint(path: Path, resume: bool = False) -> dict[str, Any]:
             f"{_start_over(path)}"
         )
     return state
+
+
+def to_tensors(value: Any) -> Any:
+    """``value`` with its numpy arrays as tensors (the same dtype and bits), so a checkpoint
+    loads with ``weights_only=True``; :func:`to_arrays` undoes it."""
+    if isinstance(value, np.ndarray):
+        return {"__array__": torch.from_numpy(np.ascontiguousarray(value))}
+    if isinstance(value, dict):
+        return {k: to_tensors(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_tensors(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def to_arrays(value: Any) -> Any:
+    if isinstance(value, dict):
+        if set(value) == {"__array__"}:
+            return value["__array__"].numpy()
+        return {k: to_arrays(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [to_arrays(v) for v in value]
+    return value

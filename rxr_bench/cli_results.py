@@ -78,12 +78,12 @@ def cmd_evaluate(args: argparse.Namespace) -> int:
         if args.simulator is not None:
             raise UsageError("--simulator and --target are separate evaluations; give one")
         return _evaluate_on_target(args)
+    if args.record and not args.record.endswith(".mcap"):
+        raise UsageError(f"--record needs a .mcap file name, got {args.record}")
     if args.simulator is not None:
         return _evaluate_on_simulator(args)
     if args.protocol is not None or args.target_option or args.trials or args.trial_seconds:
         raise UsageError("--protocol, --target-option, --trials and --trial-seconds need --target")
-    if args.record and not args.record.endswith(".mcap"):
-        raise UsageError(f"--record needs a .mcap file name, got {args.record}")
     from rxr_bench.runner import Run
 
     run = Run(Path(args.run), progress=False, log=False)
@@ -107,8 +107,6 @@ def _evaluate_on_simulator(args: argparse.Namespace) -> int:
         )
     if args.target_option or args.trials or args.trial_seconds:
         raise UsageError("--target-option, --trials and --trial-seconds need --target")
-    if args.record and not args.record.endswith(".mcap"):
-        raise UsageError(f"--record needs a .mcap file name, got {args.record}")
     record = Path(args.record) if args.record else None
     stored = evaluate_on_simulator(
         Path(args.run), args.simulator, record=record, protocol=args.protocol

@@ -227,11 +227,11 @@ def _engine_rows(run: RunRecord, common: dict[str, Any], method_versions: str) -
                 "eval_set": eval_sets,
             }
             versions = f"{method_versions} / {engine} v{other.get('simulator_version', '?')}"
+            # the commit that made each number: the run's, or the engine evaluation's
+            theirs = str(other.get("git_commit", "unknown"))[:12]
             for metric in result["leaderboard"]:
                 value = float(result["metrics"][metric])
                 lower = metric in result.get("lower_is_better", [])
-                # the commit that made each number: the run's, or the engine evaluation's
-                theirs = str(other.get("git_commit", "unknown"))[:12]
                 cells = (
                     (method, float(mine["metrics"][metric]), method_versions, common["commit"]),
                     (f"{method} · {engine}", value, versions, theirs),

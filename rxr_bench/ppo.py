@@ -35,7 +35,7 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from rxr_bench.atomic import write_bytes
-from rxr_bench.checkpoints import read_checkpoint
+from rxr_bench.checkpoints import read_checkpoint, to_arrays, to_tensors
 from rxr_bench.ppo_config import LR_RANGE, PPOConfig
 from rxr_bench.torch_env import RxrTorchEnv
 
@@ -247,30 +247,6 @@ def value_targets(batch: TensorDictBase, net: ActorCritic, config: PPOConfig) ->
     with torch.no_grad():
         gae(batch)
     return batch
-
-
-def to_tensors(value: Any) -> Any:
-    """``value`` with its numpy arrays as tensors (the same dtype and bits), so a checkpoint
-    loads with ``weights_only=True``; :func:`to_arrays` undoes it."""
-    if isinstance(value, np.ndarray):
-        return {"__array__": torch.from_numpy(np.ascontiguousarray(value))}
-    if isinstance(value, dict):
-        return {k: to_tensors(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [to_tensors(v) for v in value]
-    if isinstance(value, np.generic):
-        return value.item()
-    return value
-
-
-def to_arrays(value: Any) -> Any:
-    if isinstance(value, dict):
-        if set(value) == {"__array__"}:
-            return value["__array__"].numpy()
-        return {k: to_arrays(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [to_arrays(v) for v in value]
-    return value
 
 
 def atomic_torch_save(obj: Any, path: Path) -> None:

@@ -228,10 +228,8 @@ def check_sweep(spec: SweepSpec, engine: str, workers: int) -> None:
 def _ray(
     spec: SweepSpec, cells: list[Cell], workers: int, address: str | None, gpus: float
 ) -> Iterator[CellResult]:
-    try:
-        import ray
-    except ImportError:
-        raise UsageError("--engine ray needs Ray: pip install 'rxr-bench[ray]'") from None
+    import ray  # check_sweep has made sure it imports
+
     started_here = not ray.is_initialized()
     if started_here:
         if address:
