@@ -566,13 +566,54 @@ def build_parser() -> argparse.ArgumentParser:
     resets.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
     resets.add_argument("--json", action="store_true", help="print the statistics as JSON")
     resets.set_defaults(handler=cmd_resets)
+    hardware = sub.add_parser(
+        "hardware",
+        help="set up a real hand: scan, setup, calibrate, reboot (rxr-bench hardware --help)",
+        add_help=False,
+    )
+    hardware.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     from rxr_bench.cli_results import add_parsers
 
     add_parsers(sub)
     return parser
 
 
+HARDWARE_TARGET = "dynamixel"
+"""The target whose set-up commands ``rxr-bench hardware`` runs unless --target says."""
+
+
+def cmd_hardware(argv: list[str]) -> int:
+    """``rxr-bench hardware [--target NAME] COMMAND ...``: the target plugin's own set-up
+    commands (its spec's ``setup`` entry), which parse the rest of the line themselves."""
+    target = HARDWARE_TARGET
+    if argv[:1] == ["--target"] or (argv and argv[0].startswith("--target=")):
+        if argv[0] == "--target":
+            if len(argv) < 2:
+                raise UsageError("--target needs a hardware target name")
+            target, argv = argv[1], argv[2:]
+        else:
+            target, argv = argv[0].partition("=")[2], argv[1:]
+    spec = get_registry().get("hardware_target", target)
+    if not getattr(spec, "setup", ""):
+        raise UsageError(f"hardware target '{target}' has no set-up commands")
+    module_name, _, attribute = spec.setup.partition(":")
+    import importlib
+
+    commands = getattr(importlib.import_module(module_name), attribute)
+    return int(commands(list(argv), "rxr-bench hardware"))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["hardware"]:
+        try:
+            return cmd_hardware(argv[1:])
+        except RxrBenchError as exc:
+            print(f"rxr-bench hardware: error: {exc}", file=sys.stderr)
+            return exc.exit_code
+        except KeyboardInterrupt:
+            print("rxr-bench hardware: interrupted", file=sys.stderr)
+            return 130
     args = build_parser().parse_args(argv)
     try:
         return int(args.handler(args))

@@ -20,16 +20,15 @@ from __future__ import annotations
 
 import json
 import math
-import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rxr_bench.errors import UsageError
+from rxr_bench.errors import HardwareError, UsageError
 from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.task import ACTION_SCALE, Task
 from rxr_bench.transfer import SimToRealLimits
@@ -65,6 +64,13 @@ class TrialResult:
     dropped: bool
     steps: int
     """Control steps run."""
+    stopped: str = ""
+    """Why a safety check stopped the trial (empty: it ran to a drop or the time limit)."""
+    late_periods: int = 0
+    """Control periods a real-time target skipped because the loop ran late."""
+    bus_ms_mean: float = math.nan
+    """Mean time on the servo bus per control period (ms; NaN where there is no bus)."""
+    bus_ms_max: float = math.nan
 
     @property
     def counted_rotation(self) -> float:
@@ -76,10 +82,17 @@ class TrialResult:
         """Mean rotation speed while held (rad/s)."""
         return self.counted_rotation / self.seconds
 
-    def as_dict(self) -> dict[str, float | int | bool | None]:
-        """JSON-ready: an unknown rotation is null."""
-        rotation = self.rotation if math.isfinite(self.rotation) else None
-        return {**asdict(self), "rotation": rotation, "speed": self.speed}
+    def as_dict(self) -> dict[str, float | int | bool | str | None]:
+        """JSON-ready: unknown numbers (a rotation only counted, no bus) are null."""
+        values = {
+            key: None if isinstance(value, float) and not math.isfinite(value) else value
+            for key, value in asdict(self).items()
+        }
+        return {**values, "speed": self.speed}
+
+
+class SafetyStop(HardwareError):
+    """A target's safety check stopped the trial (the hand already made safe)."""
 
 
 class TrialMonitor(ABC):
@@ -94,6 +107,53 @@ class TrialMonitor(ABC):
 
     @abstractmethod
     def finish(self, trial: int, steps: int, seconds: float) -> TrialResult: ...
+
+
+@dataclass(frozen=True)
+class TrackedObject:
+    """What an object tracker sees at one control tick."""
+
+    rotation_z: float
+    """Rotation about +z since the trial began (rad, unwrapped: two turns read 4 pi)."""
+    held: bool
+    """The object is still in the hand."""
+
+
+class ObjectTracker(ABC):
+    """Measures the object itself: a camera, an encoder on the object. A target turns one
+    into a :class:`TrialMonitor` (:class:`TrackerMonitor`)."""
+
+    @abstractmethod
+    def begin(self, trial: int) -> None:
+        """Zero the rotation at the start of a trial."""
+
+    @abstractmethod
+    def read(self) -> TrackedObject: ...
+
+
+class TrackerMonitor(TrialMonitor):
+    """Revolutions and drops from an :class:`ObjectTracker`: the rotation is the tracker's
+    while the object is held, the drop the first tick it is not."""
+
+    def __init__(self, tracker: ObjectTracker) -> None:
+        self.tracker = tracker
+        self.rotation = 0.0
+        self.dropped = False
+
+    def begin(self, trial: int) -> None:
+        self.tracker.begin(trial)
+        self.rotation, self.dropped = 0.0, False
+
+    def update(self, reading: HandReading) -> bool:
+        seen = self.tracker.read()
+        if seen.held and math.isfinite(seen.rotation_z):
+            self.rotation = float(seen.rotation_z)
+        self.dropped = not seen.held
+        return self.dropped
+
+    def finish(self, trial: int, steps: int, seconds: float) -> TrialResult:
+        whole = math.floor(max(self.rotation, 0.0) / (2 * math.pi))
+        return TrialResult(whole, self.rotation, seconds, self.dropped, steps)
 
 
 class TouchSource(ABC):
@@ -119,8 +179,6 @@ class HardwareTarget(ABC):
     """A hand a policy runs on. Subclasses implement the lifecycle."""
 
     name: str = "target"
-    realtime: bool = False
-    """Pace the loop to the wall clock (a real hand); a simulation runs as fast as it can."""
 
     def __init__(self, hand: HandSpec = HAND) -> None:
         self.hand = hand
@@ -132,7 +190,10 @@ class HardwareTarget(ABC):
     def home(self, trial: int) -> HandReading: ...
 
     @abstractmethod
-    def advance(self, setpoint: np.ndarray) -> HandReading: ...
+    def advance(self, setpoint: np.ndarray) -> HandReading:
+        """Send the setpoints and return the reading one control period later (a real hand
+        keeps the wall-clock period itself; a simulation steps it). A safety check that
+        stops the trial raises :class:`SafetyStop`."""
 
     @abstractmethod
     def stop(self) -> None: ...
@@ -143,6 +204,11 @@ class HardwareTarget(ABC):
     def describe(self) -> dict[str, object]:
         """The target's settings, stored beside its results."""
         return {"name": self.name}
+
+    def trial_timing(self) -> dict[str, float]:
+        """Loop timing of the last trial (``late_periods``, ``bus_ms_mean``,
+        ``bus_ms_max``); none for a simulation."""
+        return {}
 
     def __enter__(self) -> HardwareTarget:
         try:
@@ -181,25 +247,28 @@ def run_trial(
     trial: int,
     trial_seconds: float,
 ) -> TrialResult:
-    """One trial: home, then run the policy until the monitor sees a drop or time is up."""
+    """One trial: home, then run the policy until the monitor sees a drop or time is up. A
+    :class:`SafetyStop` ends it as a stopped trial (no revolutions counted), with the loop
+    timing the target measured."""
     dt = target.hand.control_dt
     steps_max = max(1, round(trial_seconds / dt))
-    reading = target.home(trial)
-    monitor.begin(trial)
     steps, held = 0, 0
-    tick = time.monotonic()
-    while steps < steps_max:
-        observation = hardware_observation(task, reading)
-        action = np.asarray(policy(observation[None]), dtype=float).reshape(-1)
-        reading = target.advance(next_setpoint(target.hand, reading.setpoint, action))
-        steps += 1
-        if monitor.update(reading):
-            break
-        held += 1
-        if target.realtime:
-            tick += dt
-            time.sleep(max(0.0, tick - time.monotonic()))
-    return monitor.finish(trial, steps, max(held, 1) * dt)
+    try:
+        reading = target.home(trial)
+        monitor.begin(trial)
+        while steps < steps_max:
+            observation = hardware_observation(task, reading)
+            action = np.asarray(policy(observation[None]), dtype=float).reshape(-1)
+            reading = target.advance(next_setpoint(target.hand, reading.setpoint, action))
+            steps += 1
+            if monitor.update(reading):
+                break
+            held += 1
+    except SafetyStop as stop:
+        result = TrialResult(0, math.nan, max(held, 1) * dt, False, steps, stopped=str(stop))
+    else:
+        result = monitor.finish(trial, steps, max(held, 1) * dt)
+    return replace(result, **target.trial_timing())
 
 
 def run_trials(
@@ -211,7 +280,8 @@ def run_trials(
     on_trial: Callable[[TrialResult], None] | None = None,
 ) -> list[TrialResult]:
     """The revolutions protocol on a target: ``trials`` consecutive trials (paper: ten).
-    The target is stopped safely however this ends (error, Ctrl-C)."""
+    The target is stopped safely however this ends (error, Ctrl-C); a trial a safety check
+    stopped is recorded (``on_trial``) and ends the protocol with its :class:`SafetyStop`."""
     if trials < 1 or not trial_seconds > 0:
         raise UsageError("the revolutions protocol needs trials >= 1 and trial_seconds > 0")
     results = []
@@ -222,6 +292,8 @@ def run_trials(
             results.append(result)
             if on_trial is not None:
                 on_trial(result)
+            if result.stopped:
+                raise SafetyStop(result.stopped)
     return results
 
 

@@ -165,6 +165,9 @@ class HardwareTargetSpec(ComponentSpec):
     """Where a trained policy is finally evaluated: a real hand or a simulated stand-in."""
 
     kind: ClassVar[str] = "hardware target"
+    setup: str = ""
+    """``module:attribute`` of the target's set-up commands, ``main(argv, prog) -> exit
+    code``, run by ``rxr-bench hardware --target NAME ...`` (empty: none)."""
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -9,6 +9,7 @@ complete only at the end, so an interrupted evaluation keeps its finished trials
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
@@ -97,12 +98,23 @@ def evaluate_on_target(
     def on_trial(result: TrialResult) -> None:
         done.append(result)
         record["trials"] = [r.as_dict() for r in done]
+        if result.stopped:
+            record["stopped"] = result.stopped
         write_json(path, record)
         if log:
+            timing = (
+                f"; {result.late_periods} late periods, bus {result.bus_ms_mean:.1f} ms/period"
+                if math.isfinite(result.bus_ms_mean)
+                else ""
+            )
+            outcome = (
+                f"STOPPED after {result.seconds:.1f} s"
+                if result.stopped
+                else f"{'dropped' if result.dropped else 'held'} after {result.seconds:.1f} s"
+            )
             print(
                 f"rxr-bench evaluate: {target_name} trial {len(done)}/{trials}: "
-                f"{result.revolutions} revolutions, {result.speed:.3f} rad/s, "
-                f"{'dropped' if result.dropped else 'held'} after {result.seconds:.1f} s",
+                f"{result.revolutions} revolutions, {result.speed:.3f} rad/s, {outcome}{timing}",
                 file=sys.stderr,
                 flush=True,
             )
@@ -119,19 +131,28 @@ def format_target_table(record: dict[str, Any]) -> str:
     """The paper's real-hand table for one run on one target, trial by trial."""
     request = record["run"]["request"]
     protocol = record["protocol"]
+    timed = any(trial.get("bus_ms_mean") is not None for trial in record["trials"])
+    timing_head = f"  {'late':>4}  {'bus ms (mean/max)':>17}" if timed else ""
     lines = [
         f"{protocol['name']} on {record['target']['name']}: {request['method']} / "
         f"{request['task']} / {request['object']} ({request['simulator']}), "
         f"{protocol['trials']} trials of up to {protocol['trial_seconds']:g} s",
         f"  {'trial':>5}  {'revolutions':>11}  {'rotation (rad)':>14}  {'held (s)':>8}  "
-        f"{'speed (rad/s)':>13}  dropped",
+        f"{'speed (rad/s)':>13}  dropped{timing_head}",
     ]
     for i, trial in enumerate(record["trials"], 1):
+        outcome = "STOPPED" if trial.get("stopped") else "yes" if trial["dropped"] else "no"
+        timing = ""
+        if timed:
+            mean, most = trial.get("bus_ms_mean"), trial.get("bus_ms_max")
+            bus = "-" if mean is None else f"{mean:.1f}/{most:.1f}"
+            timing = f"  {trial.get('late_periods', 0):>4}  {bus:>17}"
         lines.append(
             f"  {i:>5}  {trial['revolutions']:>11}  {_angle(trial['rotation']):>14}  "
-            f"{trial['seconds']:>8.1f}  {trial['speed']:>13.3f}  "
-            f"{'yes' if trial['dropped'] else 'no'}"
+            f"{trial['seconds']:>8.1f}  {trial['speed']:>13.3f}  {outcome:<7}{timing}"
         )
+    if record.get("stopped"):
+        lines.append(f"  stopped: {record['stopped']}")
     metrics = record.get("metrics")
     if metrics:
         lines.append(

@@ -118,3 +118,30 @@ def plugin_module(name: str, **hooks: object) -> tuple[PluginOrigin, ModuleType]
         setattr(module, hook_name, function)
     origin = PluginOrigin(distribution=f"{name}-dist", version="9.9", module=name, entry_point=name)
     return origin, module
+
+
+@pytest.fixture(scope="session")
+def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A gait smoke run trained for transfer (the workflow the hardware targets are for)."""
+    from rxr_bench.budgets import get_budget
+    from rxr_bench.plugins import get_registry
+    from rxr_bench.resolve import RunRequest, resolve_run
+    from rxr_bench.runner import Run
+
+    cache = tmp_path_factory.mktemp("cache")
+    previous = os.environ.get("RXR_BENCH_CACHE")
+    os.environ["RXR_BENCH_CACHE"] = str(cache)
+    try:
+        request = RunRequest(
+            method="fi", task="gait", object="cube", task_options={"transfer": True}
+        )
+        resolved = resolve_run(get_registry(), request)
+        directory = tmp_path_factory.mktemp("runs") / "fi-smoke"
+        run = Run.create(resolved, get_budget("smoke"), directory, progress=False, log=False)
+        run.execute()
+    finally:
+        if previous is None:
+            os.environ.pop("RXR_BENCH_CACHE")
+        else:
+            os.environ["RXR_BENCH_CACHE"] = previous
+    return directory

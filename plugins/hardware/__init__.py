@@ -28,10 +28,20 @@ SIM2REAL_OPTIONS = tuple(
 
 DYNAMIXEL_OPTIONS = (
     Option("port", str, "", "serial port of the servo bus, e.g. /dev/ttyUSB0 (required)"),
-    Option("baudrate", int, 1_000_000, "bus baud rate"),
-    Option("joint_map", str, "joint_map.toml", "joint map file (docs/hardware/)"),
-    Option("velocity_limit", float, 0.6, "largest joint speed commanded (rad/s), paper: 0.6"),
-    Option("homing_speed", float, 0.3, "joint speed while homing to the start grasp (rad/s)"),
+    Option("baudrate", int, 1_000_000, "bus baud rate (set by 'rxr-bench hardware setup')"),
+    Option("joint_map", str, "joint_map.toml", "joint map file ('rxr-bench hardware calibrate')"),
+    Option("velocity_limit", float, 0.6, "joint speed limit, software and servo profile (rad/s)"),
+    Option("torque_limit", float, 0.5, "torque limit, as the servos' current limit (N·m)"),
+    Option("acceleration", float, 6.0, "servo profile acceleration (rad/s^2)"),
+    Option("homing_speed", float, 0.3, "joint speed while homing, opening, closing (rad/s)"),
+    Option("position_p_gain", int, 800, "servo position P gain (factory 800)"),
+    Option("position_i_gain", int, 0, "servo position I gain (factory 0)"),
+    Option("position_d_gain", int, 0, "servo position D gain (factory 0)"),
+    Option("watchdog", float, 0.3, "servos stop after this long without an instruction (s)"),
+    Option("max_temperature", float, 70.0, "stop the trial at this servo temperature (°C)"),
+    Option("min_voltage", float, 10.0, "stop the trial below this input voltage (V)"),
+    Option("max_voltage", float, 14.8, "stop the trial above this input voltage (V)"),
+    Option("open_on_stop", bool, False, "open the hand slowly before the torque goes off"),
     Option("touch", str, "none", "touch source: none, or a module:attribute factory"),
     Option("tracker", str, "operator", "revolution counter: operator, or module:attribute"),
 )
@@ -62,5 +72,7 @@ def register_hardware_targets(register: Callable[[HardwareTargetSpec], None]) ->
             description="The real hand: 15 Dynamixel XM430 servos over protocol 2.0",
             factory="rxr_bench_plugins.hardware.dynamixel:dynamixel",
             options=DYNAMIXEL_OPTIONS,
+            version="2",
+            setup="rxr_bench_plugins.hardware.dynamixel:hardware_commands",
         )
     )

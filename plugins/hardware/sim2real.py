@@ -82,8 +82,6 @@ class SimulatedMonitor(TrialMonitor):
 class SimulatedHand(HardwareTarget):
     """The stand-in: a simulator behind the hardware-target lifecycle."""
 
-    realtime = False
-
     def __init__(self, context: TargetContext, name: str, limits: SimToRealLimits) -> None:
         super().__init__(context.hand)
         limits.validate()
