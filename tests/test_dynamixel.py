@@ -696,3 +696,22 @@ def test_a_bad_joint_map_is_refused_before_anything_moves(
         with pytest.raises(UsageError, match=message):
             _hand(bus.port, joint_map)
         assert bus.log == []  # not one byte reached the bus
+
+
+def test_the_bus_watchdog_stops_a_servo_whose_host_goes_silent(joint_map: Path) -> None:
+    with EmulatedBus(IDS) as bus:
+        hand, _, _ = _hand(bus.port, joint_map, tracker="tests.test_dynamixel:ScriptedObject")
+        calls = 0
+
+        def policy(observation: np.ndarray) -> np.ndarray:
+            nonlocal calls
+            calls += 1
+            if calls == 3:
+                time.sleep(0.5)  # the host hangs for longer than the 0.3-s watchdog
+                watchdog = bus.value(1, "bus_watchdog")
+                assert watchdog == -1 and all(bus.torque().values())  # stopped, holding
+            return np.zeros((1, 15))
+
+        with pytest.raises(SafetyStop, match=r"stalled 0\.[5-9]\d s, past the bus watchdog"):
+            run_trials(hand, policy, GAIT, trials=1, trial_seconds=5.0)
+        assert _torque_off(bus)
