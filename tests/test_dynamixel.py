@@ -640,9 +640,13 @@ def test_scan_shows_a_hardware_error_and_reboot_clears_it(
 
 # -- the whole path, from the command line -------------------------------------------------
 def test_evaluate_on_the_real_hand_target_through_the_cli(
-    smoke_run: Path, joint_map: Path, monkeypatch: pytest.MonkeyPatch, capsys
+    smoke_run: Path, joint_map: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys
 ) -> None:
+    import shutil
+
     from rxr_bench.cli import main
+
+    smoke_run = Path(shutil.copytree(smoke_run, tmp_path / "run"))  # the session's run stays
 
     keyboard = Keyboard()
     keyboard.type("\n")  # place the object

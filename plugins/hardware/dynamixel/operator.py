@@ -12,6 +12,7 @@ import math
 import os
 import select
 import sys
+import weakref
 from typing import IO
 
 from rxr_bench.errors import UsageError
@@ -73,12 +74,15 @@ class Keys:
         return dropped
 
 
-_KEYS: dict[int, Keys] = {}
+_KEYS: weakref.WeakKeyDictionary[IO[str], Keys] = weakref.WeakKeyDictionary()
 
 
 def keys(stream: IO[str]) -> Keys:
-    """One reader per stream, shared by the target and its monitor."""
-    return _KEYS.setdefault(id(stream), Keys(stream))
+    """One reader per stream, shared by the target and its monitor (so neither loses lines
+    the other has read ahead)."""
+    if stream not in _KEYS:
+        _KEYS[stream] = Keys(stream)
+    return _KEYS[stream]
 
 
 def drain(stream: IO[str]) -> int:

@@ -70,6 +70,7 @@ from rxr_bench.transfer import SimToRealLimits
 from rxr_bench_plugins.hardware.dynamixel.bus import Bus, BusError
 from rxr_bench_plugins.hardware.dynamixel.control_table import (
     ALERT,
+    CENTRE,
     CURRENT_UNIT,
     FIELDS,
     MAX_STEP,
@@ -458,7 +459,7 @@ class DynamixelHand(HardwareTarget):
             }  # fmt: skip
             if check:
                 self._check_health(servo.servo_id, servo.model, error, value)
-            angles.append((value["present_position"] - 2048) / STEPS_PER_RAD)
+            angles.append((value["present_position"] - CENTRE) / STEPS_PER_RAD)
         return np.asarray(self.map.joint_angles(angles))
 
     def _check_health(self, servo_id: int, model: str, error: int, value: dict) -> None:
