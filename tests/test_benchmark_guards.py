@@ -31,6 +31,21 @@ def slowed(owner: object, name: str, seconds: float) -> Callable[..., object]:
     return slow
 
 
+def stretched(owner: object, name: str, factor: float) -> Callable[..., object]:
+    """``owner.name`` taking ``factor`` times as long as it does: after every call, a sleep
+    of ``factor - 1`` times the call's own time, so the slowdown holds however loaded the
+    machine is (a fixed sleep vanishes beside a call that contention has made slow)."""
+    original = getattr(owner, name)
+
+    def slow(*args: object, **kwargs: object) -> object:
+        start = time.perf_counter()
+        result = original(*args, **kwargs)
+        time.sleep((factor - 1) * (time.perf_counter() - start))
+        return result
+
+    return slow
+
+
 def test_a_slower_environment_step_fails_the_bare_rollout_floor(monkeypatch) -> None:
     monkeypatch.setattr(EpisodeBatch, "step", slowed(EpisodeBatch, "step", 0.05))
     ratio, _ = test_env_speed.measure_against_bare_rollout(steps=5, rounds=1)
@@ -71,7 +86,7 @@ def test_a_slower_environment_fails_the_ppo_bare_physics_floor(monkeypatch) -> N
 
 
 def test_a_slower_update_fails_the_plain_torch_floor(monkeypatch) -> None:
-    monkeypatch.setattr(PPOTrainer, "_update", slowed(PPOTrainer, "_update", 0.5))
+    monkeypatch.setattr(PPOTrainer, "_update", stretched(PPOTrainer, "_update", 3.0))
     ratio, _ = test_ppo_speed.measure_update(rounds=1)
     assert ratio.best < test_ppo_speed.UPDATE_FLOOR
 
