@@ -345,7 +345,7 @@ def cmd_resets(args: argparse.Namespace) -> int:
     from rxr_bench.budgets import get_budget
     from rxr_bench.build import build_simulator
     from rxr_bench.envs import load_task
-    from rxr_bench.reset_stats import source_statistics
+    from rxr_bench.reset_stats import source_statistics, state_statistics
 
     registry = get_registry()
     names = args.sources.split(",") if args.sources else registry.names("reset_source")
@@ -354,6 +354,7 @@ def cmd_resets(args: argparse.Namespace) -> int:
     budget = get_budget(args.budget)
     if args.sample < 1:
         raise UsageError(f"--sample must be at least 1, got {args.sample}")
+    sigmas = _sigmas(args.noise)
     sim = build_simulator(registry, args.simulator, args.object, options={"nthread": 2})
     sized = {
         "nodes": budget.tree_nodes,
@@ -370,7 +371,16 @@ def cmd_resets(args: argparse.Namespace) -> int:
             takes = "progress" in inspect.signature(factory).parameters
             progress = {"progress": True} if takes else {}
             source = factory(sim, args.task, seed=args.seed, **options, **progress)
-            report[spec.name] = source_statistics(sim, source, task, sample=args.sample)
+            report[spec.name] = source_statistics(
+                sim, source, task, sample=args.sample, sigmas=sigmas
+            )
+        if args.eval_set:
+            from rxr_bench.evalset import build_eval_set
+
+            eval_set = build_eval_set(sim, task, args.object, budget, progress=True)
+            report[EVAL_SET_ROW] = state_statistics(
+                sim, eval_set.states, task, sample=args.sample, sigmas=sigmas
+            )
     finally:
         sim.close()
     if args.json:
@@ -378,13 +388,31 @@ def cmd_resets(args: argparse.Namespace) -> int:
         print(json.dumps({**header, "sources": report}, indent=2))
     else:
         for name, row in report.items():
+            noise = "  ".join(
+                f"under noise {sigma} {share:.2f}"
+                for sigma, share in row["holds_under_noise"].items()
+            )
             print(
                 f"{name:<9} states {row['reset_states']:>6}  stable {row['stable']:.2f}  "
-                f"holds {row['episode_seconds']:g} s {row['holds_episode']:.2f}  "
+                f"holds {row['episode_seconds']:g} s {row['holds_episode']:.2f}  {noise}  "
                 f"yaw coverage {row['yaw_coverage']:.2f}  orientation coverage "
                 f"{row['orientation_coverage']:.2f}"
             )
     return 0
+
+
+EVAL_SET_ROW = "eval_set"
+"""The evaluation set's row in ``rxr-bench resets --eval-set``."""
+
+
+def _sigmas(text: str) -> tuple[float, ...]:
+    try:
+        sigmas = tuple(float(part) for part in text.split(","))
+    except ValueError:
+        raise UsageError(f"--noise must be comma-separated numbers, got {text!r}") from None
+    if not all(0 <= sigma <= 1 for sigma in sigmas):
+        raise UsageError(f"--noise values must be within 0..1 (of the action space), got {text}")
+    return sigmas
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -564,6 +592,14 @@ def build_parser() -> argparse.ArgumentParser:
         "--sample", type=int, default=200, help="states checked per source (default: 200)"
     )
     resets.add_argument("--seed", type=int, default=0, help="seed (default: 0)")
+    resets.add_argument(
+        "--noise",
+        default="0.05",
+        help="action-noise std(s) of the robustness figure, comma-separated (default: 0.05)",
+    )
+    resets.add_argument(
+        "--eval-set", action="store_true", help="add a row for the budget's evaluation set"
+    )
     resets.add_argument("--json", action="store_true", help="print the statistics as JSON")
     resets.set_defaults(handler=cmd_resets)
     hardware = sub.add_parser(

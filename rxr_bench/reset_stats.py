@@ -57,26 +57,69 @@ def stability(sim: Simulator, states: np.ndarray, task: Task) -> dict[str, float
     }
 
 
+NOISE_SIGMAS = (0.05,)
+"""Default action noise of the robustness figure: 0.05 of the action space per step, a
+setpoint random walk of ~0.1 rad over a 20-s gait episode."""
+
+
+def noise_holds(
+    sim: Simulator, states: np.ndarray, task: Task, sigma: float, seed: int = 0
+) -> float:
+    """Share of ``states`` that keep the object for a whole episode of ``task`` under
+    zero-mean Gaussian actions of standard deviation ``sigma`` (clipped to the action space)
+    every step: how much motion a state's grasp survives. An action is a setpoint change, so
+    the setpoints random-walk; ``hold`` is sigma 0."""
+    from rxr_bench.envs import EpisodeBatch
+
+    rng = np.random.default_rng(seed)
+    batch = EpisodeBatch(task, sim, len(states))
+    batch.reset(np.arange(len(states)), np.random.default_rng(seed), states=states)
+    kept = np.ones(len(states), dtype=bool)
+    for _ in range(task.episode_steps):
+        noise = sigma * rng.standard_normal((len(states), batch.n_joints))
+        _, info = batch.step(np.clip(noise, -1.0, 1.0))
+        kept &= ~info["dropped"]
+    return float(kept.mean())
+
+
 def distinct(states: np.ndarray) -> int:
     """Distinct state vectors (bit for bit)."""
     return len({row.tobytes() for row in np.ascontiguousarray(states)})
 
 
-def source_statistics(
-    sim: Simulator, source: ResetSource, task: Task, sample: int = 100, seed: int = 0
+def state_statistics(
+    sim: Simulator,
+    all_states: np.ndarray,
+    task: Task,
+    sample: int = 100,
+    seed: int = 0,
+    sigmas: tuple[float, ...] = NOISE_SIGMAS,
 ) -> dict[str, Any]:
-    states = source.states()
+    """Stability, robustness to action noise (``holds_under_noise``: sigma -> share) and
+    coverage of a set of start states (stability and robustness on a sample)."""
     rng = np.random.default_rng(seed)
+    states = all_states
     if len(states) > sample:
         states = states[rng.choice(len(states), size=sample, replace=False)]
-    extra = {}
-    if hasattr(source, "path_nodes"):
-        extra["path_nodes"] = source.path_nodes
     return {
-        "reset_states": len(source.states()),
-        "distinct_states": distinct(source.states()),
-        **extra,
+        "reset_states": len(all_states),
+        "distinct_states": distinct(all_states),
         "sampled": len(states),
         **stability(sim, states, task),
-        **coverage(sim, source.states()),
+        "holds_under_noise": {
+            f"{sigma:g}": noise_holds(sim, states, task, sigma, seed) for sigma in sigmas
+        },
+        **coverage(sim, all_states),
     }
+
+
+def source_statistics(
+    sim: Simulator,
+    source: ResetSource,
+    task: Task,
+    sample: int = 100,
+    seed: int = 0,
+    sigmas: tuple[float, ...] = NOISE_SIGMAS,
+) -> dict[str, Any]:
+    extra = {"path_nodes": source.path_nodes} if hasattr(source, "path_nodes") else {}
+    return {**state_statistics(sim, source.states(), task, sample, seed, sigmas), **extra}

@@ -265,6 +265,30 @@ def test_resets_command_reports_stability_and_coverage(cli: CliRunner, tmp_path)
     assert 3 / 36 <= tree["yaw_coverage"] <= tree["reset_states"] / 36
 
 
+def test_robustness_to_action_noise_separates_holding_from_moving(sim) -> None:
+    """The placed start grasps hold a whole episode with the setpoints held (sigma 0) and
+    lose the object under the initial PPO noise (sigma 0.5: measured 9 of 10 dropped)."""
+    from rxr_bench.reset_stats import noise_holds
+
+    placed = np.stack([sim.placed_grasp(i) for i in range(6)])
+    task = load_task("gait")
+    assert noise_holds(sim, placed, task, 0.0) == 1.0
+    assert noise_holds(sim, placed, task, 0.5) <= 0.5
+
+
+def test_resets_noise_and_eval_set_options(cli: CliRunner, tmp_path) -> None:
+    result = cli(
+        "resets", "--object", "cube", "--sources", "fi", "--budget", "smoke", "--sample", "4",
+        "--noise", "0,0.5", "--eval-set", "--json", env={"RXR_BENCH_CACHE": str(tmp_path)},
+    )  # fmt: skip
+    assert result.returncode == 0, result.stderr
+    sources = json.loads(result.stdout)["sources"]
+    assert sources["fi"]["holds_under_noise"]["0"] == 1.0
+    assert sources["eval_set"]["reset_states"] == 10  # the smoke budget's evaluation set
+    bad = cli("resets", "--object", "cube", "--noise", "0.1,lots")
+    assert bad.returncode == 2 and "--noise must be comma-separated numbers" in bad.stderr
+
+
 def test_unknown_reset_source_exits_2_with_did_you_mean(cli: CliRunner) -> None:
     result = cli("resets", "--object", "cube", "--sources", "sgz")
     assert result.returncode == 2
