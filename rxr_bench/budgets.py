@@ -73,6 +73,9 @@ class Budget:
     gc_anneal_steps: int
     """Gravity curriculum length (paper: 50M)."""
     sgs_pool: int
+    tree_count: int = 1
+    """Training trees grown (seeds 0, 1, ...); ``tree_nodes`` and ``reset_nodes`` are shared
+    among them."""
     trial_seconds: int = 60
     """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
     hand: until the object falls; 60 s caps it). Only ``smoke`` shortens it."""

@@ -36,6 +36,7 @@ from torchrl.objectives.value import GAE
 
 from rxr_bench.atomic import write_bytes
 from rxr_bench.checkpoints import read_checkpoint, to_arrays, to_tensors
+from rxr_bench.hand import HAND
 from rxr_bench.ppo_config import LR_RANGE, PPOConfig
 from rxr_bench.torch_env import RxrTorchEnv
 
@@ -226,16 +227,29 @@ class EpisodeTracker:
         return finished
 
 
+def tracking_effort(observation: torch.Tensor) -> torch.Tensor:
+    """Mean squared setpoint-minus-joint error of policy observations ``[q, q_setpoint,
+    ...]`` (..., 1): what the position servos push with, the torque of HORA's penalty over
+    the servos' stiffness."""
+    joints = HAND.n_joints  # every task's policy observation starts [q, q_setpoint]
+    error = observation[..., joints : 2 * joints] - observation[..., :joints]
+    return (error**2).mean(-1, keepdim=True)
+
+
 def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
     """``batch`` with the rewards training optimises: the task's, less the action penalty,
     times the reward scale (a copy when they differ)."""
-    if config.reward_scale == 1.0 and config.action_penalty == 0.0:
+    if config.reward_scale == 1.0 and config.action_penalty == 0.0 and not config.effort_penalty:
         return batch
     batch = batch.clone()
     reward = batch.get(("next", "reward"))
     if config.action_penalty:
         action = batch.get("action").clamp(-1.0, 1.0)
         reward = reward - config.action_penalty * (action**2).mean(-1, keepdim=True)
+    if config.effort_penalty:
+        reward = reward - config.effort_penalty * tracking_effort(
+            batch.get(("next", "observation"))
+        )
     batch.set(("next", "reward"), reward * config.reward_scale)
     return batch
 

@@ -59,6 +59,12 @@ class PPOConfig:
     (the action clipped to the action space); evaluations score the task's reward. A/B
     (docs/learning.md rows N, O): on rxr, seed 0, 0.5 gave -12.2 / drop 0.34 and 2.0 gave
     -30.8 / 0.91, against -8.4 / 0.44 without: off."""
+    effort_penalty: float = 0.0
+    """Training-only shaping: each step's reward less this times the mean squared setpoint
+    error (setpoint minus joint angle, rad^2) after the step, the effort the position servos
+    push with (HORA penalises torque the same way). Without it, policies park most setpoints
+    at their joint limits, where clipping absorbs the exploration noise (10 of 15 at the
+    main job's drops, docs/learning.md)."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
     0.4 (the real hand's 0.6 rad/s) was worse (row D)."""

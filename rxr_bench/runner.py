@@ -110,6 +110,7 @@ def build_reset_source(resolved: ResolvedRun, sim, budget: Budget, seed: int, pr
     wanted = {
         "nodes": budget.tree_nodes,
         "reset_nodes": budget.reset_nodes,
+        "trees": budget.tree_count,
         "kmax": budget.kmax,
         "pool": budget.sgs_pool,
         "anneal_steps": budget.gc_anneal_steps,

@@ -49,6 +49,24 @@ def test_rewards_are_shaped_and_scaled_on_a_copy() -> None:
     assert torch.equal(batch.get(("next", "reward")), torch.ones(2, 3, 1))
 
 
+def test_the_effort_penalty_charges_the_setpoint_error_after_the_step() -> None:
+    observation = torch.zeros(2, 3, 35)
+    observation[..., 15:30] = 0.5  # every setpoint 0.5 rad beyond its joint
+    observation[1, :, 15:30] = 0.0  # the second copy: setpoints on the joints
+    batch = TensorDict(
+        {
+            "action": torch.zeros(2, 3, 15),
+            "next": TensorDict(
+                {"reward": torch.ones(2, 3, 1), "observation": observation}, batch_size=[2, 3]
+            ),
+        },
+        batch_size=[2, 3],
+    )
+    shaped = scaled_rewards(batch, PPOConfig(effort_penalty=2.0)).get(("next", "reward"))
+    assert torch.allclose(shaped[0], torch.full((3, 1), 1.0 - 2.0 * 0.25))
+    assert torch.allclose(shaped[1], torch.ones(3, 1))
+
+
 def test_the_adaptive_learning_rate_follows_the_kl(tmp_path) -> None:
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
     try:

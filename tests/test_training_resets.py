@@ -70,6 +70,20 @@ def test_rxr_tree_episodes_start_from_its_path_states(sim, tmp_path, monkeypatch
     assert sum(np.array_equal(s, initial) for s in starts) < len(starts) / 2
 
 
+def test_rxr_tree_with_several_trees_hands_out_every_trees_paths(sim, tmp_path, monkeypatch):
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path))
+    options = {"nodes": 40, "reset_nodes": 20, "kmax": 8, "episode_hold": False}
+    both = _source(sim, "rxr_tree", trees=2, **options)
+    first = _source(sim, "rxr_tree", **{**options, "nodes": 20, "reset_nodes": 10})
+    second = _source(sim, "rxr_tree", tree_seed=1, **{**options, "nodes": 20, "reset_nodes": 10})
+    assert [params.seed for params, *_ in both.trees] == [0, 1]
+    assert np.array_equal(both.states(), np.concatenate([first.states(), second.states()]))
+    assert not _rows_of(first.states(), list(second.states())).all()  # two families of states
+    _, starts = _collect(sim, both, 60)
+    assert _rows_of(both.states(), starts).all()
+    assert _rows_of(second.states(), starts).any() and _rows_of(first.states(), starts).any()
+
+
 def test_explored_restarts_record_visited_states_and_restart_from_them(sim) -> None:
     source = _source(sim, "er", capacity=10_000)
     _, starts = _collect(sim, source, 60)

@@ -43,7 +43,7 @@ DYNAMIXEL_OPTIONS = (
     Option("max_voltage", float, 14.8, "stop the trial above this input voltage (V)"),
     Option("open_on_stop", bool, False, "open the hand slowly before the torque goes off"),
     Option("touch", str, "none", "touch source: none, or a module:attribute factory"),
-    Option("tracker", str, "operator", "revolution counter: operator, or module:attribute"),
+    Option("tracker", str, "operator", "revolutions: operator, or module:attribute (a tracker)"),
 )
 
 

@@ -74,11 +74,30 @@ CRITIC_LEARNING_RATE = 1e-3
 def demonstrations(
     context: PretrainContext, beta: float = BETA
 ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
-    """(observations, labels) from the task's tree paths, and where the tree came from."""
+    """(observations, labels) from the task's tree paths, and where the trees came from: the
+    budget's ``tree_count`` trees (seeds 0, 1, ...), as the ``rxr_tree`` source grows them."""
     budget, sim = context.budget, context.sim
-    params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax)
-    result = grow_or_load(sim, params, budget.tree_nodes, progress=context.progress)
-    paths = extract(result.tree, context.task_name, budget.reset_nodes)
+    count = max(1, budget.tree_count)
+    observations, labels, sources = [], [], []
+    for seed in range(count):
+        params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax, seed=seed)
+        result = grow_or_load(sim, params, max(1, budget.tree_nodes // count),
+                              progress=context.progress)  # fmt: skip
+        paths = extract(result.tree, context.task_name, max(1, budget.reset_nodes // count),
+                        seed=seed)  # fmt: skip
+        tree_observations, tree_labels = _labelled(context, result.tree, paths, beta)
+        observations.append(tree_observations)
+        labels.append(tree_labels)
+        sources.append(
+            {"tree_key": result.key, "tree_path": str(result.path), "tree_nodes": len(result.tree)}
+        )
+    source = sources[0] if count == 1 else {"trees": sources}
+    return np.concatenate(observations), np.concatenate(labels), source
+
+
+def _labelled(
+    context: PretrainContext, tree: Any, paths: Any, beta: float
+) -> tuple[np.ndarray, np.ndarray]:
     # One demonstration per state: paths share their ancestors, and a state's label is its
     # successor on the first path through it (paths come in the task's order).
     successor: dict[int, tuple[int, int]] = {}
@@ -90,16 +109,15 @@ def demonstrations(
     edges = {(a, b): end for a, (b, end) in successor.items()}
     first_idx = np.array([a for a, _ in edges])
     second_idx = np.array([b for _, b in edges])
-    readout = sim.readout(result.tree.states[first_idx])
+    readout = context.sim.readout(tree.states[first_idx])
     if context.task_name == "reorient":
-        goal = result.tree.quat[np.array(list(edges.values()))]
+        goal = tree.quat[np.array(list(edges.values()))]
     else:
-        goal = np.repeat(result.tree.quat[:1], len(first_idx), axis=0)
+        goal = np.repeat(tree.quat[:1], len(first_idx), axis=0)
     observations = context.task.policy_observation(readout, goal).astype(np.float32)
-    delta = result.tree.q[second_idx] - result.tree.q[first_idx]
+    delta = tree.q[second_idx] - tree.q[first_idx]
     labels = np.clip(beta * delta / ACTION_SCALE, -1.0, 1.0).astype(np.float32)
-    source = {"tree_key": result.key, "tree_path": str(result.path), "tree_nodes": len(result.tree)}
-    return observations, labels, source
+    return observations, labels
 
 
 def squared_error(

@@ -32,6 +32,7 @@ _TREE_OPTIONS = (
     Option("speed_limit", float, 0.0, "stricter check: object speed limit after the hold (m/s)"),
     Option("min_tips", int, 2, "fingertips touching the object at every node"),
     _EPISODE_HOLD,
+    Option("trees", int, 1, "trees grown, seeds tree_seed, tree_seed + 1, ...; they share nodes"),
 )
 
 

@@ -35,35 +35,43 @@ class TreeResets(ResetSource):
         speed_limit: float = 0.0,
         min_tips: int = 2,
         episode_hold: bool = True,
+        trees: int = 1,
         progress: bool = False,
         store: TreeStore | None = None,
     ) -> None:
         super().__init__(sim, task, seed)
-        self.params = TreeParams(
-            space=space_for_task(task),
-            kmax=kmax,
-            alpha=alpha,
-            seed=tree_seed,
-            speed_limit=speed_limit if speed_limit > 0 else None,
-            min_tips=min_tips,
-        )
-        self.result: TreeResult = grow_or_load(sim, self.params, nodes, store, progress)
-        tree = self.result.tree
-        self.paths: PathSet = extract(tree, task, reset_nodes, seed=tree_seed)
-        self.nodes = self.paths.nodes
-        """The tree nodes the resets are drawn from."""
-        if episode_hold:
-            check = episode_check(load_task(task), sim)
-            holds = node_holds(sim, tree, self.result.key, self.nodes, check, store, progress)
-            if not holds.any():
-                raise RuntimeError(
-                    f"no state on the selected paths of the {sim.geometry.name} tree holds "
-                    f"the object for {check.seconds:g} s"
-                )
-            self.nodes = self.nodes[holds]
-        self.path_nodes = len(self.paths.nodes)
+        if trees < 1:
+            raise ValueError(f"rxr_tree needs at least 1 tree, got {trees}")
+        self.trees: list[tuple[TreeParams, TreeResult, PathSet, np.ndarray]] = []
+        """(parameters, tree, selected paths, nodes kept) of each tree grown."""
+        for index in range(trees):
+            params = TreeParams(
+                space=space_for_task(task),
+                kmax=kmax,
+                alpha=alpha,
+                seed=tree_seed + index,
+                speed_limit=speed_limit if speed_limit > 0 else None,
+                min_tips=min_tips,
+            )
+            result = grow_or_load(sim, params, max(1, nodes // trees), store, progress)
+            paths = extract(result.tree, task, max(1, reset_nodes // trees), seed=params.seed)
+            kept = paths.nodes
+            if episode_hold:
+                check = episode_check(load_task(task), sim)
+                holds = node_holds(sim, result.tree, result.key, kept, check, store, progress)
+                kept = kept[holds]
+            self.trees.append((params, result, paths, kept))
+        self.params, self.result, self.paths, self.nodes = self.trees[0]
+        self.path_nodes = sum(len(paths.nodes) for _, _, paths, _ in self.trees)
         """Distinct nodes on the selected paths, before the episode check."""
-        self.reset_states = tree.states[self.nodes]
+        self.reset_states = np.concatenate(
+            [result.tree.states[kept] for _, result, _, kept in self.trees]
+        )
+        if not len(self.reset_states):
+            raise RuntimeError(
+                f"no state on the selected paths of the {sim.geometry.name} tree holds "
+                "the object for a whole episode"
+            )
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return self.reset_states[rng.integers(0, len(self.reset_states), size=n)]
