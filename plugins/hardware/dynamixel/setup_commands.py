@@ -228,7 +228,7 @@ def calibrate(
         servos = []
         for servo in start.servos:
             hint = (
-                "its tip moves counter-clockwise about the palm"
+                "its tip moves counter-clockwise seen from above the hand"
                 if servo.joint.endswith("roll")
                 else "the finger bends inwards"
             )
