@@ -40,6 +40,7 @@ from rxr_bench_plugins.hardware.dynamixel.emulator import (
     unstuff,
 )
 from rxr_bench_plugins.hardware.dynamixel.joint_map import (
+    JointServo,
     example_joint_map,
     load_joint_map,
     parse_joint_map,
@@ -435,6 +436,16 @@ def test_a_goal_outside_the_range_or_not_finite_stops_before_it_is_sent(joint_ma
             assert not any(bus.torque().values())
         finally:
             hand.stop()
+
+
+def test_a_goal_at_the_end_of_its_range_is_sent_for_any_calibrated_zero() -> None:
+    """A range end that falls between two encoder steps rounds to the step inside the
+    servo's position limits (rounded half of such zeros one step past them, so a setpoint
+    clipped to its range stopped the trial, and the servo refused it)."""
+    for offset in np.linspace(-0.5, 0.5, 101):
+        servo = JointServo("f0_roll", 1, float(offset), 1, -0.6, 0.6)
+        first, last = servo.step_limits()
+        assert (servo.steps(servo.low), servo.steps(servo.high)) == (first, last)
 
 
 def test_a_joint_map_whose_range_leaves_the_servo_steps_is_refused(joint_map: Path) -> None:

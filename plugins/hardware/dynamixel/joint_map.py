@@ -58,8 +58,11 @@ class JointServo:
         return (float(servo_angle) - self.offset) * self.direction
 
     def steps(self, joint_angle: float) -> int:
-        """Goal position (0..4095 on a hand within its map) for a joint angle."""
-        return round(CENTRE + self.servo_angle(joint_angle) * STEPS_PER_RAD)
+        """Goal position for a joint angle, within :meth:`step_limits` (an angle at an end
+        of the range rounds to that end's step, never one step past it; an angle beyond the
+        range clamps to its end)."""
+        first, last = self.step_limits()
+        return min(max(round(CENTRE + self.servo_angle(joint_angle) * STEPS_PER_RAD), first), last)
 
     def step_limits(self) -> tuple[int, int]:
         """(min, max) goal positions of the joint's range, rounded inwards."""

@@ -419,13 +419,9 @@ class DynamixelHand(HardwareTarget):
                     f"the goal for {label} is {angle:.3f} rad, outside its range "
                     f"{servo.low:.3f}..{servo.high:.3f}"
                 )
-            steps = servo.steps(angle)
-            first, last = servo.step_limits()
-            if not 0 <= steps <= MAX_STEP or not first <= steps <= last:
-                self._safety_stop(
-                    f"the goal for {label} is {steps} steps, outside {max(first, 0)}.."
-                    f"{min(last, MAX_STEP)}"
-                )
+            steps = servo.steps(angle)  # within the servo's position limits
+            if not 0 <= steps <= MAX_STEP:
+                self._safety_stop(f"the goal for {label} is {steps} steps, outside 0..{MAX_STEP}")
             goals[servo.servo_id] = steps
         return goals
 
@@ -434,7 +430,7 @@ class DynamixelHand(HardwareTarget):
             goals = self._goal_steps(q)
         else:  # holding after a fault: clamp, never refuse
             goals = {
-                s.servo_id: int(np.clip(s.steps(a), *s.step_limits()))
+                s.servo_id: s.steps(a)
                 for s, a in zip(self.map.servos, np.nan_to_num(q), strict=True)
             }
         self._assert_bus().sync_write(FIELDS["goal_position"], goals)
