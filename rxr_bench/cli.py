@@ -22,13 +22,7 @@ from rxr_bench.plugins import get_registry
 from rxr_bench.registry import Registry, kind_label
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.specs import SPEC_TYPES
-
-
-class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose usage errors are one line and exit 2."""
-
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+from rxr_bench.usage_parser import UsageParser
 
 
 def _component_rows(registry: Registry) -> dict[str, list[dict[str, object]]]:
@@ -416,14 +410,14 @@ def _sigmas(text: str) -> tuple[float, ...]:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(
+    parser = UsageParser(
         prog="rxr-bench",
         description="Benchmark suite for exploration methods in dexterous in-hand manipulation.",
     )
     parser.add_argument(
         "--version", action="version", version=f"rxr-bench {__version__} (suite {SUITE_VERSION})"
     )
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=UsageParser)
     sub.required = True
 
     plugins = sub.add_parser(
@@ -630,34 +624,25 @@ def cmd_hardware(argv: list[str]) -> int:
         else:
             target, argv = argv[0].partition("=")[2], argv[1:]
     spec = get_registry().get("hardware_target", target)
-    if not getattr(spec, "setup", ""):
+    if not spec.setup:
         raise UsageError(f"hardware target '{target}' has no set-up commands")
-    module_name, _, attribute = spec.setup.partition(":")
-    import importlib
-
-    commands = getattr(importlib.import_module(module_name), attribute)
-    return int(commands(list(argv), "rxr-bench hardware"))
+    return int(spec.load_setup()(list(argv), "rxr-bench hardware"))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
-    if argv[:1] == ["hardware"]:
-        try:
-            return cmd_hardware(argv[1:])
-        except RxrBenchError as exc:
-            print(f"rxr-bench hardware: error: {exc}", file=sys.stderr)
-            return exc.exit_code
-        except KeyboardInterrupt:
-            print("rxr-bench hardware: interrupted", file=sys.stderr)
-            return 130
-    args = build_parser().parse_args(argv)
+    if argv[:1] == ["hardware"]:  # the plugin parses its own arguments
+        command, run = "hardware", lambda: cmd_hardware(argv[1:])
+    else:
+        args = build_parser().parse_args(argv)
+        command, run = args.command, lambda: args.handler(args)
     try:
-        return int(args.handler(args))
+        return int(run())
     except RxrBenchError as exc:
-        print(f"rxr-bench {args.command}: error: {exc}", file=sys.stderr)
+        print(f"rxr-bench {command}: error: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print(f"rxr-bench {args.command}: interrupted", file=sys.stderr)
+        print(f"rxr-bench {command}: interrupted", file=sys.stderr)
         return 130
 
 

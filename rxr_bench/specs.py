@@ -104,7 +104,11 @@ class ComponentSpec:
             raise NotBuiltError(f"{self.kind} '{self.name}' is registered but not built yet")
         if callable(self.factory):
             return self.factory
-        module_name, _, attribute = self.factory.partition(":")
+        return self._load(self.factory, "factory")
+
+    def _load(self, reference: str, what: str) -> Callable[..., Any]:
+        """Import a lazy ``module:attribute`` reference of this component."""
+        module_name, _, attribute = reference.partition(":")
         module = importlib.import_module(module_name)
         try:
             target = module
@@ -112,7 +116,7 @@ class ComponentSpec:
                 target = getattr(target, part)
         except AttributeError:
             raise PluginError(
-                f"{self.kind} '{self.name}': factory {self.factory!r} does not exist"
+                f"{self.kind} '{self.name}': {what} {reference!r} does not exist"
             ) from None
         return target  # type: ignore[return-value]
 
@@ -168,6 +172,10 @@ class HardwareTargetSpec(ComponentSpec):
     setup: str = ""
     """``module:attribute`` of the target's set-up commands, ``main(argv, prog) -> exit
     code``, run by ``rxr-bench hardware --target NAME ...`` (empty: none)."""
+
+    def load_setup(self) -> Callable[[list[str], str], int]:
+        """The set-up commands, imported on first use like the factory."""
+        return self._load(self.setup, "setup")
 
 
 @dataclass(frozen=True, kw_only=True)

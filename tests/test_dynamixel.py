@@ -9,6 +9,8 @@ import math
 import os
 import signal
 import time
+import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -148,6 +150,21 @@ def _hand(
 
 def _zeros(observation: np.ndarray) -> np.ndarray:
     return np.zeros((1, 15))
+
+
+def _acting(on_call: int, event: Callable[[], object], action: float = 0.0):
+    """A policy that sets every action to ``action`` and runs ``event`` at its
+    ``on_call``-th call (a fault injected, a stall, a signal)."""
+    calls = 0
+
+    def policy(observation: np.ndarray) -> np.ndarray:
+        nonlocal calls
+        calls += 1
+        if calls == on_call:
+            event()
+        return np.full((1, 15), action)
+
+    return policy
 
 
 # -- the emulator, through the SDK ---------------------------------------------------------
@@ -367,15 +384,8 @@ def test_a_late_period_is_counted_and_skipped_never_replayed(joint_map: Path, tm
     log = tmp_path / "bus.jsonl"
     with EmulatedBus(IDS, log_path=log) as bus:
         hand, out, _ = _hand(bus.port, joint_map, tracker="tests.test_dynamixel:ScriptedObject")
-        calls = 0
-
-        def policy(observation: np.ndarray) -> np.ndarray:
-            nonlocal calls
-            calls += 1
-            if calls == 4:
-                time.sleep(0.15)  # the loop runs late by half a period (watchdog: 3 periods)
-            return np.zeros((1, 15))
-
+        # the loop runs late by half a period (watchdog: 3 periods)
+        policy = _acting(4, lambda: time.sleep(0.15))
         [result] = run_trials(hand, policy, GAIT, trials=1, trial_seconds=5.0)
     assert result.late_periods == 1 and "1 period skipped" in out
     entries = [json.loads(line) for line in log.read_text().splitlines()]
@@ -401,15 +411,10 @@ def test_a_servo_fault_stops_the_trial_holds_and_turns_the_torque_off(
     with EmulatedBus(IDS) as bus:
         hand, _, _ = _hand(bus.port, joint_map, tracker="tests.test_dynamixel:ScriptedObject",
                            **options)  # fmt: skip
-        calls = 0
         recorded: list[TrialResult] = []
-
-        def policy(observation: np.ndarray) -> np.ndarray:
-            nonlocal calls
-            calls += 1
-            if calls == 2 and fault is not None:
-                bus.inject(fault, 5)
-            return np.full((1, 15), 0.3)  # a stall saturates only a joint asked to move
+        # moving: a stall saturates only a joint asked to move
+        inject = (lambda: bus.inject(fault, 5)) if fault is not None else (lambda: None)
+        policy = _acting(2, inject, action=0.3)
 
         with pytest.raises(SafetyStop, match=message) as stop:
             run_trials(hand, policy, GAIT, trials=2, trial_seconds=3.0, on_trial=recorded.append)
@@ -451,7 +456,7 @@ def test_a_goal_at_the_end_of_its_range_is_sent_for_any_calibrated_zero() -> Non
 def test_a_joint_map_whose_range_leaves_the_servo_steps_is_refused(joint_map: Path) -> None:
     text = joint_map.read_text().replace("offset = 0.0000", "offset = 3.0000", 1)
     with pytest.raises(UsageError, match=r"joints.f0_roll: the range .* outside 0..4095"):
-        parse_joint_map(__import__("tomllib").loads(text))
+        parse_joint_map(tomllib.loads(text))
 
 
 # -- stopping ------------------------------------------------------------------------------
@@ -461,17 +466,9 @@ def test_a_lost_or_corrupt_reply_stops_the_trial_and_the_torque_off_is_confirmed
 ) -> None:
     with EmulatedBus(IDS) as bus:
         hand, _out, _ = _hand(bus.port, joint_map)
-        calls = 0
-
-        def policy(observation: np.ndarray) -> np.ndarray:
-            nonlocal calls
-            calls += 1
-            if calls == 3:
-                bus.inject(fault, 7)
-            return np.zeros((1, 15))
-
         with pytest.raises(SafetyStop) as error:
-            run_trials(hand, policy, GAIT, trials=1, trial_seconds=5.0)
+            run_trials(hand, _acting(3, lambda: bus.inject(fault, 7)), GAIT, trials=1,
+                       trial_seconds=5.0)  # fmt: skip
         assert _torque_off(bus)
     kind = "lost reply" if fault == "drop_reply" else "corrupt reply"
     assert f"{kind} from servo 7 (f2_roll)" in str(error.value)
@@ -608,7 +605,7 @@ def test_calibrate_records_zeros_and_directions_into_a_joint_map(tmp_path: Path)
         keyboard = Keyboard()
         shown = Shown()
         names = {s.joint: s.servo_id for s in parse_joint_map(
-            __import__("tomllib").loads(example_joint_map())).servos}  # fmt: skip
+            tomllib.loads(example_joint_map())).servos}  # fmt: skip
 
         def operator(text: str) -> None:
             if "zero pose" in text:
@@ -716,17 +713,13 @@ def test_a_bad_joint_map_is_refused_before_anything_moves(
 def test_the_bus_watchdog_stops_a_servo_whose_host_goes_silent(joint_map: Path) -> None:
     with EmulatedBus(IDS) as bus:
         hand, _, _ = _hand(bus.port, joint_map, tracker="tests.test_dynamixel:ScriptedObject")
-        calls = 0
 
-        def policy(observation: np.ndarray) -> np.ndarray:
-            nonlocal calls
-            calls += 1
-            if calls == 3:
-                time.sleep(0.5)  # the host hangs for longer than the 0.3-s watchdog
-                watchdog = bus.value(1, "bus_watchdog")
-                assert watchdog == -1 and all(bus.torque().values())  # stopped, holding
-            return np.zeros((1, 15))
+        def hang() -> None:
+            time.sleep(0.5)  # the host hangs for longer than the 0.3-s watchdog
+            watchdog = bus.value(1, "bus_watchdog")
+            assert watchdog == -1 and all(bus.torque().values())  # stopped, holding
 
+        policy = _acting(3, hang)
         with pytest.raises(SafetyStop, match=r"stalled 0\.[5-9]\d s, past the bus watchdog"):
             run_trials(hand, policy, GAIT, trials=1, trial_seconds=5.0)
         assert _torque_off(bus)

@@ -11,18 +11,16 @@ from __future__ import annotations
 
 import importlib
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Iterator, Mapping
+from contextlib import contextmanager
 from typing import Any
 
 from rxr_bench.errors import HardwareError, UsageError
 from rxr_bench_plugins.hardware.dynamixel.control_table import (
     ALERT,
-    FIELDS,
     Field,
     describe_status_error,
 )
-
-BROADCAST = 0xFE
 
 
 def sdk() -> Any:
@@ -104,12 +102,18 @@ class Bus:
                 servo_id,
             )
 
-    def _timed(self, call: Any, *args: Any) -> Any:
+    @contextmanager
+    def _on_bus(self) -> Iterator[None]:
+        """Count the block's time as time on the bus."""
         start = time.perf_counter()
         try:
-            return call(*args)
+            yield
         finally:
             self.busy += time.perf_counter() - start
+
+    def _timed(self, call: Any, *args: Any) -> Any:
+        with self._on_bus():
+            return call(*args)
 
     # -- single servos ---------------------------------------------------------------------
     def ping(self, servo_id: int) -> tuple[int, int]:
@@ -173,8 +177,7 @@ class Bus:
         reader = self.sdk.GroupSyncRead(self.port, self.packets, start, length)
         for servo_id in ids:
             reader.addParam(servo_id)
-        began = time.perf_counter()
-        try:
+        with self._on_bus():
             result = reader.txPacket()
             if result != self.sdk.COMM_SUCCESS:
                 raise BusError(f"dynamixel: sync read failed: {self.packets.getTxRxResult(result)}")
@@ -184,13 +187,8 @@ class Bus:
                 self._check(servo_id, result, error, "report its state")
                 replies[servo_id] = (bytes(data), error)
             return replies
-        finally:
-            self.busy += time.perf_counter() - began
 
     def read_all(self, field: Field, ids: Iterable[int]) -> dict[int, tuple[int, int]]:
         """{ID: (value, status error byte)} of one field from every servo, by one sync read."""
         replies = self.sync_read(field.address, field.size, ids)
         return {i: (field.decode(data), error) for i, (data, error) in replies.items()}
-
-
-__all__ = ["BROADCAST", "FIELDS", "Bus", "BusError", "sdk"]

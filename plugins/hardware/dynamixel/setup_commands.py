@@ -21,10 +21,11 @@ import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import IO, NoReturn
+from typing import IO
 
-from rxr_bench.errors import HardwareError, UsageError
+from rxr_bench.errors import HardwareError, RxrBenchError, UsageError
 from rxr_bench.hand import HAND
+from rxr_bench.usage_parser import UsageParser
 from rxr_bench_plugins.hardware.dynamixel.bus import Bus, BusError
 from rxr_bench_plugins.hardware.dynamixel.control_table import (
     BAUD_CODES,
@@ -48,11 +49,6 @@ from rxr_bench_plugins.hardware.dynamixel.operator import keys
 
 DIRECTION_THRESHOLD = 0.05
 """rad a joint must turn for its direction to count (a firm nudge, not encoder noise)."""
-
-
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
 
 
 def _baudrates(text: str) -> list[int]:
@@ -294,8 +290,8 @@ def reboot(port: str, baudrate: int, ids: list[int]) -> str:
 
 # -- the command line ----------------------------------------------------------------------
 def parser(prog: str) -> argparse.ArgumentParser:
-    top = _Parser(prog=prog, description="Set up and calibrate the Dynamixel hand")
-    commands = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    top = UsageParser(prog=prog, description="Set up and calibrate the Dynamixel hand")
+    commands = top.add_subparsers(dest="command", metavar="COMMAND", parser_class=UsageParser)
     commands.required = True
 
     def port(p: argparse.ArgumentParser, baud: int | None = 1_000_000) -> None:
@@ -371,9 +367,6 @@ def main(argv: list[str], prog: str = "rxr-bench hardware", stdin: IO[str] | Non
             return 0
         say(reboot(args.port, args.baudrate, _ids(args.ids)))
         return 0
-    except UsageError as exc:
+    except RxrBenchError as exc:  # usage 2, the bus 1
         print(f"{prog} {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-    except HardwareError as exc:
-        print(f"{prog} {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+        return exc.exit_code

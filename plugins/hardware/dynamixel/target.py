@@ -167,7 +167,7 @@ class DynamixelHand(HardwareTarget):
             position_i_gain=position_i_gain,
             position_d_gain=position_d_gain,
             watchdog=watchdog,
-        )  # fmt: skip
+        )
         if not 0 < max_temperature <= 80 or not 0 < min_voltage < max_voltage:
             raise UsageError(
                 "max_temperature must be within 0..80 °C (the XM430's own limit) and "
@@ -259,16 +259,19 @@ class DynamixelHand(HardwareTarget):
                 f"dynamixel: {self._labels(self.unconfirmed)} did not confirm torque off, so "
                 "cannot be configured"
             )
-        for servo in self.map.servos:
-            bus.write(servo.servo_id, FIELDS["bus_watchdog"], 0)  # clears a watchdog error
-            for field, value in servo_settings(servo, self.limits, homing=True):
-                bus.write(servo.servo_id, FIELDS[field], value)
-        for servo in self.map.servos:
-            for field, value in servo_settings(servo, self.limits, homing=True):
-                read, _ = bus.read(servo.servo_id, FIELDS[field])
+        settings = {
+            s.servo_id: servo_settings(s, self.limits, homing=True) for s in self.map.servos
+        }
+        for servo_id, fields in settings.items():
+            bus.write(servo_id, FIELDS["bus_watchdog"], 0)  # clears a watchdog error
+            for field, value in fields:
+                bus.write(servo_id, FIELDS[field], value)
+        for servo_id, fields in settings.items():
+            for field, value in fields:
+                read, _ = bus.read(servo_id, FIELDS[field])
                 if read != value:
                     raise HardwareError(
-                        f"dynamixel: {bus.label(servo.servo_id)} {field} reads {read} after "
+                        f"dynamixel: {bus.label(servo_id)} {field} reads {read} after "
                         f"writing {value}; refusing to start"
                     )
         q = self._read_state(check=False)
