@@ -76,7 +76,7 @@ def test_rxr_tree_with_several_trees_hands_out_every_trees_paths(sim, tmp_path, 
     both = _source(sim, "rxr_tree", trees=2, **options)
     first = _source(sim, "rxr_tree", **{**options, "nodes": 20, "reset_nodes": 10})
     second = _source(sim, "rxr_tree", tree_seed=1, **{**options, "nodes": 20, "reset_nodes": 10})
-    assert [params.seed for params, *_ in both.trees] == [0, 1]
+    assert [grown.params.seed for grown in both.trees] == [0, 1]
     assert np.array_equal(both.states(), np.concatenate([first.states(), second.states()]))
     assert not _rows_of(first.states(), list(second.states())).all()  # two families of states
     _, starts = _collect(sim, both, 60)

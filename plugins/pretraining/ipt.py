@@ -56,9 +56,9 @@ from rxr_bench.ppo import (
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
 from rxr_bench.task import ACTION_SCALE
-from rxr_bench.tree.cache import grow_or_load
-from rxr_bench.tree.grrt import TreeParams
-from rxr_bench.tree.paths import extract
+from rxr_bench.tree.forest import grow_forest
+from rxr_bench.tree.grrt import Tree, TreeParams
+from rxr_bench.tree.paths import PathSet
 from rxr_bench.tree.space import space_for_task
 
 BETA = 2.0
@@ -76,27 +76,31 @@ def demonstrations(
 ) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
     """(observations, labels) from the task's tree paths, and where the trees came from: the
     budget's ``tree_count`` trees (seeds 0, 1, ...), as the ``rxr_tree`` source grows them."""
-    budget, sim = context.budget, context.sim
-    count = max(1, budget.tree_count)
-    observations, labels, sources = [], [], []
-    for seed in range(count):
-        params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax, seed=seed)
-        result = grow_or_load(sim, params, max(1, budget.tree_nodes // count),
-                              progress=context.progress)  # fmt: skip
-        paths = extract(result.tree, context.task_name, max(1, budget.reset_nodes // count),
-                        seed=seed)  # fmt: skip
-        tree_observations, tree_labels = _labelled(context, result.tree, paths, beta)
-        observations.append(tree_observations)
-        labels.append(tree_labels)
-        sources.append(
-            {"tree_key": result.key, "tree_path": str(result.path), "tree_nodes": len(result.tree)}
-        )
-    source = sources[0] if count == 1 else {"trees": sources}
-    return np.concatenate(observations), np.concatenate(labels), source
+    budget = context.budget
+    params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax)
+    trees = grow_forest(
+        context.sim, params, context.task_name, budget.tree_nodes, budget.reset_nodes,
+        budget.tree_count, progress=context.progress,
+    )  # fmt: skip
+    pairs = [_labelled(context, grown.result.tree, grown.paths, beta) for grown in trees]
+    sources = [
+        {
+            "tree_key": g.result.key,
+            "tree_path": str(g.result.path),
+            "tree_nodes": len(g.result.tree),
+        }
+        for g in trees
+    ]
+    source = sources[0] if len(trees) == 1 else {"trees": sources}
+    return (
+        np.concatenate([observations for observations, _ in pairs]),
+        np.concatenate([labels for _, labels in pairs]),
+        source,
+    )
 
 
 def _labelled(
-    context: PretrainContext, tree: Any, paths: Any, beta: float
+    context: PretrainContext, tree: Tree, paths: PathSet, beta: float
 ) -> tuple[np.ndarray, np.ndarray]:
     # One demonstration per state: paths share their ancestors, and a state's label is its
     # successor on the first path through it (paths come in the task's order).

@@ -11,10 +11,9 @@ import numpy as np
 from rxr_bench.envs import load_task
 from rxr_bench.resets import ResetSource, episode_check
 from rxr_bench.simulator import Simulator
-from rxr_bench.tree.cache import TreeResult, grow_or_load
+from rxr_bench.tree.forest import GrownTree, grow_forest
 from rxr_bench.tree.grrt import TreeParams
 from rxr_bench.tree.holds import node_holds
-from rxr_bench.tree.paths import PathSet, extract
 from rxr_bench.tree.space import space_for_task
 from rxr_bench.tree.store import TreeStore
 
@@ -40,32 +39,37 @@ class TreeResets(ResetSource):
         store: TreeStore | None = None,
     ) -> None:
         super().__init__(sim, task, seed)
-        if trees < 1:
-            raise ValueError(f"rxr_tree needs at least 1 tree, got {trees}")
-        self.trees: list[tuple[TreeParams, TreeResult, PathSet, np.ndarray]] = []
-        """(parameters, tree, selected paths, nodes kept) of each tree grown."""
-        for index in range(trees):
-            params = TreeParams(
-                space=space_for_task(task),
-                kmax=kmax,
-                alpha=alpha,
-                seed=tree_seed + index,
-                speed_limit=speed_limit if speed_limit > 0 else None,
-                min_tips=min_tips,
-            )
-            result = grow_or_load(sim, params, max(1, nodes // trees), store, progress)
-            paths = extract(result.tree, task, max(1, reset_nodes // trees), seed=params.seed)
-            kept = paths.nodes
-            if episode_hold:
-                check = episode_check(load_task(task), sim)
-                holds = node_holds(sim, result.tree, result.key, kept, check, store, progress)
+        params = TreeParams(
+            space=space_for_task(task),
+            kmax=kmax,
+            alpha=alpha,
+            seed=tree_seed,
+            speed_limit=speed_limit if speed_limit > 0 else None,
+            min_tips=min_tips,
+        )
+        self.trees: list[GrownTree] = grow_forest(
+            sim, params, task, nodes, reset_nodes, trees, store, progress
+        )
+        """Each tree grown (``trees`` of them, seeds tree_seed, tree_seed + 1, ...)."""
+        check = episode_check(load_task(task), sim) if episode_hold else None
+        self.kept: list[np.ndarray] = []
+        """Per tree, the path nodes the resets are drawn from."""
+        for grown in self.trees:
+            kept = grown.paths.nodes
+            if check is not None:
+                holds = node_holds(
+                    sim, grown.result.tree, grown.result.key, kept, check, store, progress
+                )
                 kept = kept[holds]
-            self.trees.append((params, result, paths, kept))
-        self.params, self.result, self.paths, self.nodes = self.trees[0]
-        self.path_nodes = sum(len(paths.nodes) for _, _, paths, _ in self.trees)
+            self.kept.append(kept)
+        first = self.trees[0]  # the one tree of the default, as before several were allowed
+        self.params, self.result, self.paths, self.nodes = (
+            first.params, first.result, first.paths, self.kept[0]
+        )  # fmt: skip
+        self.path_nodes = sum(len(grown.paths.nodes) for grown in self.trees)
         """Distinct nodes on the selected paths, before the episode check."""
         self.reset_states = np.concatenate(
-            [result.tree.states[kept] for _, result, _, kept in self.trees]
+            [g.result.tree.states[kept] for g, kept in zip(self.trees, self.kept, strict=True)]
         )
         if not len(self.reset_states):
             raise RuntimeError(
