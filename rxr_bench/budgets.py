@@ -119,6 +119,18 @@ BUDGETS: dict[str, Budget] = {
 DEFAULT_BUDGET = "small"
 
 
+def reset_source_sizes(budget: Budget) -> dict[str, int]:
+    """The reset-source options a budget sizes (each source takes those it declares)."""
+    return {
+        "nodes": budget.tree_nodes,
+        "reset_nodes": budget.reset_nodes,
+        "trees": budget.tree_count,
+        "kmax": budget.kmax,
+        "pool": budget.sgs_pool,
+        "anneal_steps": budget.gc_anneal_steps,
+    }
+
+
 def get_budget(name: str) -> Budget:
     try:
         return BUDGETS[name]

@@ -336,7 +336,7 @@ def cmd_tree(args: argparse.Namespace) -> int:
 def cmd_resets(args: argparse.Namespace) -> int:
     import inspect
 
-    from rxr_bench.budgets import get_budget
+    from rxr_bench.budgets import get_budget, reset_source_sizes
     from rxr_bench.build import build_simulator
     from rxr_bench.envs import load_task
     from rxr_bench.reset_stats import source_statistics, state_statistics
@@ -350,13 +350,7 @@ def cmd_resets(args: argparse.Namespace) -> int:
         raise UsageError(f"--sample must be at least 1, got {args.sample}")
     sigmas = _sigmas(args.noise)
     sim = build_simulator(registry, args.simulator, args.object, options={"nthread": 2})
-    sized = {
-        "nodes": budget.tree_nodes,
-        "reset_nodes": budget.reset_nodes,
-        "kmax": budget.kmax,
-        "pool": budget.sgs_pool,
-        "anneal_steps": budget.gc_anneal_steps,
-    }
+    sized = reset_source_sizes(budget)
     report = {}
     try:
         for spec in specs:
@@ -596,12 +590,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     resets.add_argument("--json", action="store_true", help="print the statistics as JSON")
     resets.set_defaults(handler=cmd_resets)
-    hardware = sub.add_parser(
+    sub.add_parser(  # listed here; main() hands its arguments to the target plugin
         "hardware",
         help="set up a real hand: scan, setup, calibrate, reboot (rxr-bench hardware --help)",
         add_help=False,
     )
-    hardware.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     from rxr_bench.cli_results import add_parsers
 
     add_parsers(sub)

@@ -40,7 +40,7 @@ import torch
 
 from rxr_bench import SUITE_VERSION, __version__
 from rxr_bench.atomic import write_text
-from rxr_bench.budgets import Budget
+from rxr_bench.budgets import Budget, reset_source_sizes
 from rxr_bench.build import build_simulator
 from rxr_bench.checkpoints import read_checkpoint
 from rxr_bench.envs import EpisodeBatch, load_task
@@ -107,15 +107,7 @@ def _options_for(spec_defaults: dict[str, Any], wanted: dict[str, Any]) -> dict[
 def build_reset_source(resolved: ResolvedRun, sim, budget: Budget, seed: int, progress: bool):
     spec = resolved.reset_source.spec
     method = resolved.method.spec
-    wanted = {
-        "nodes": budget.tree_nodes,
-        "reset_nodes": budget.reset_nodes,
-        "trees": budget.tree_count,
-        "kmax": budget.kmax,
-        "pool": budget.sgs_pool,
-        "anneal_steps": budget.gc_anneal_steps,
-        **getattr(method, "reset_source_options", {}),
-    }
+    wanted = {**reset_source_sizes(budget), **getattr(method, "reset_source_options", {})}
     options = _options_for(spec.defaults(), wanted)
     factory = spec.load_factory()
     extra = {"progress": progress} if "progress" in inspect.signature(factory).parameters else {}
