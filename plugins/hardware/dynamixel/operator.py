@@ -32,17 +32,18 @@ class Keys:
         except (AttributeError, OSError, ValueError):
             self.fd = None  # an in-memory stream: plain readline
 
-    def _fill(self, timeout: float | None) -> bool:
-        """Read what has arrived (waiting up to ``timeout``); False at end of input."""
+    def _fill(self, timeout: float | None) -> int:
+        """Read what has arrived, waiting up to ``timeout`` s (None: until something does);
+        the bytes read (0: nothing came, or the input ended)."""
         if self.fd is None:
-            return False
+            return 0
         ready, _, _ = select.select([self.fd], [], [], timeout)
         if not ready:
-            return True
+            return 0
         chunk = os.read(self.fd, 4096)
         self.pending += chunk
         self.ended = self.ended or not chunk
-        return bool(chunk)
+        return len(chunk)
 
     def line(self, timeout: float | None = 0.0) -> str | None:
         """The next whole line, waiting up to ``timeout`` s (None: until one comes); None
@@ -52,9 +53,7 @@ class Keys:
             self.ended = not text
             return text.rstrip("\n") if text else None
         while b"\n" not in self.pending:
-            if not self._fill(timeout):
-                break
-            if timeout is not None and b"\n" not in self.pending:
+            if not self._fill(timeout) or timeout is not None:
                 break
         if b"\n" not in self.pending:
             return None
@@ -63,12 +62,8 @@ class Keys:
 
     def discard(self) -> int:
         """Drop every key typed so far; returns the lines dropped."""
-        if self.fd is not None:
-            while select.select([self.fd], [], [], 0.0)[0]:
-                chunk = os.read(self.fd, 4096)
-                if not chunk:
-                    break
-                self.pending += chunk
+        while self._fill(0.0):
+            pass
         dropped = self.pending.count(b"\n")
         self.pending = b""
         return dropped
