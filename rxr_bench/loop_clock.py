@@ -38,8 +38,6 @@ class PeriodClock:
         self.late = 0
         self.gap = 0.0
         """Time from the boundary met before the last wait to the one it met (s)."""
-        self.longest_gap = 0.0
-        """Longest such gap since start (s)."""
         self._last = self.origin
 
     def wait(self) -> int:
@@ -60,6 +58,5 @@ class PeriodClock:
             self.sleep(remaining)
         met = max(deadline, self.clock())
         self.gap = met - self._last
-        self.longest_gap = max(self.longest_gap, self.gap)
         self._last = met
         return skipped

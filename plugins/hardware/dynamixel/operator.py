@@ -80,10 +80,6 @@ def keys(stream: IO[str]) -> Keys:
     return _KEYS[stream]
 
 
-def drain(stream: IO[str]) -> int:
-    return keys(stream).discard()
-
-
 class OperatorMonitor(TrialMonitor):
     """The operator watches: Enter during a trial marks the drop; after the trial they type
     the whole revolutions completed (the paper counted them by eye)."""

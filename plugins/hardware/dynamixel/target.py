@@ -83,7 +83,7 @@ from rxr_bench_plugins.hardware.dynamixel.control_table import (
     describe_hardware_error,
 )
 from rxr_bench_plugins.hardware.dynamixel.joint_map import JointMap, load_joint_map
-from rxr_bench_plugins.hardware.dynamixel.operator import OperatorMonitor, drain, keys
+from rxr_bench_plugins.hardware.dynamixel.operator import OperatorMonitor, keys
 from rxr_bench_plugins.hardware.dynamixel.settings import DriveLimits, servo_settings
 
 TORQUE_OFF_TRIES = 3
@@ -295,7 +295,7 @@ class DynamixelHand(HardwareTarget):
         self._hold_until_enter()
         self._move_to(self.grasp.q_close)
         self._set_profile_velocity(self.limits.velocity_limit)
-        drain(self.stdin)  # a second Enter pressed while the hand closed is not a drop
+        keys(self.stdin).discard()  # a second Enter pressed while closing is not a drop
         self.time = 0.0
         self.bus_times = []
         self.clock.start()
