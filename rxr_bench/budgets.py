@@ -31,7 +31,12 @@ resets; version 3 gives 662 demonstrations and 1,931 resets on the cube, and the
 whole-episode checks fit in the main job's 20 minutes with the smaller evaluation tree (119
 of its 199 path nodes hold, for the 32 evaluation episodes). 3 (``smoke``): revolutions
 trials of 10 s (``trial_seconds``; every other budget keeps the protocol's 60 s), so the
-test suite's PyBullet runs evaluate in seconds.
+test suite's PyBullet runs evaluate in seconds. 4 (``small``, ``smoke``), 2 (``mini``,
+``medium``): the evaluation set is drawn from several evaluation trees (``eval_tree_count``:
+eight of 500 nodes for ``small`` and ``medium``, four of 500 for ``mini``, two of 30 for
+``smoke``; evaluation set v3), and ``smoke`` validates during training
+(``validation_states``, ``validation_every``; :mod:`rxr_bench.validation`). The eight
+evaluation trees and their checks add about 3.5 minutes to a run from an empty cache.
 """
 
 from __future__ import annotations
@@ -66,16 +71,24 @@ class Budget:
     eval_episodes: int
     """Episodes of the evaluation set (:mod:`rxr_bench.evalset`)."""
     eval_tree_nodes: int
-    """Size of the evaluation tree, grown with its own seed, whose paths give the evaluation
-    set: the paper validates on paths of its largest tree."""
+    """Nodes of the evaluation trees together, grown with their own seeds, whose paths give
+    the evaluation set: the paper validates on paths of its largest tree."""
     seeds: int
     """Seeds a leaderboard cell needs."""
     gc_anneal_steps: int
     """Gravity curriculum length (paper: 50M)."""
     sgs_pool: int
+    eval_tree_count: int = 1
+    """Evaluation trees the evaluation set is drawn from in equal shares (and the validation
+    set from as many of its own)."""
     tree_count: int = 1
     """Training trees grown (seeds 0, 1, ...); ``tree_nodes`` and ``reset_nodes`` are shared
     among them."""
+    validation_states: int = 0
+    """States of the validation set (:mod:`rxr_bench.validation`); 0 = no validation, the run
+    is evaluated with its last weights."""
+    validation_every: int = 0
+    """PPO steps between validations (and once before the first update)."""
     trial_seconds: int = 60
     """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
     hand: until the object falls; 60 s caps it). Only ``smoke`` shortens it."""
@@ -86,28 +99,29 @@ class Budget:
 
 BUDGETS: dict[str, Budget] = {
     "smoke": Budget(
-        name="smoke", version="3", tree_nodes=40, reset_nodes=20, kmax=8,
+        name="smoke", version="4", tree_nodes=40, reset_nodes=20, kmax=8,
         train_steps=3072, num_envs=8, rollout_steps=64, ppo_epochs=2, minibatch=256,
         bc_epochs=30, critic_steps=1024, eval_episodes=10, eval_tree_nodes=60, seeds=1,
-        gc_anneal_steps=2048, sgs_pool=16, trial_seconds=10,
+        gc_anneal_steps=2048, sgs_pool=16, trial_seconds=10, eval_tree_count=2,
+        validation_states=4, validation_every=2048,
     ),
     "mini": Budget(
-        name="mini", version="1", tree_nodes=1500, reset_nodes=300, kmax=16,
+        name="mini", version="2", tree_nodes=1500, reset_nodes=300, kmax=16,
         train_steps=98_304, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
         bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=2000, seeds=3,
-        gc_anneal_steps=80_000, sgs_pool=256,
+        gc_anneal_steps=80_000, sgs_pool=256, eval_tree_count=4,
     ),
     "small": Budget(
-        name="small", version="3", tree_nodes=4000, reset_nodes=2400, kmax=16,
+        name="small", version="4", tree_nodes=4000, reset_nodes=2400, kmax=16,
         train_steps=250_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
-        bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=1000, seeds=3,
-        gc_anneal_steps=200_000, sgs_pool=256,
+        bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=4000, seeds=3,
+        gc_anneal_steps=200_000, sgs_pool=256, eval_tree_count=8,
     ),
     "medium": Budget(
-        name="medium", version="1", tree_nodes=10_000, reset_nodes=6000, kmax=16,
+        name="medium", version="2", tree_nodes=10_000, reset_nodes=6000, kmax=16,
         train_steps=4_000_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
-        bc_epochs=200, critic_steps=100_000, eval_episodes=32, eval_tree_nodes=1000, seeds=3,
-        gc_anneal_steps=2_000_000, sgs_pool=1024,
+        bc_epochs=200, critic_steps=100_000, eval_episodes=32, eval_tree_nodes=4000, seeds=3,
+        gc_anneal_steps=2_000_000, sgs_pool=1024, eval_tree_count=8,
     ),
     "paper": Budget(
         name="paper", version="2", tree_nodes=100_000, reset_nodes=20_000, kmax=16,

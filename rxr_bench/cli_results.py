@@ -16,9 +16,14 @@ from rxr_bench.plugins import get_registry
 def format_evaluation(evaluation: dict) -> str:
     """One line per protocol: its metrics, on which evaluation set."""
     eval_set = evaluation["eval_set"]
+    weights = evaluation.get("weights")
+    chosen = ""
+    if weights is not None:
+        how = "best on validation" if weights["chosen_by"] == "validation" else "the last"
+        chosen = f", weights of step {weights['steps']:,} ({how})"
     lines = [
         f"evaluation on {eval_set['episodes']} states of evaluation set v{eval_set['version']} "
-        f"({eval_set['digest']}):"
+        f"({eval_set['digest']}){chosen}:"
     ]
     for name, result in evaluation["protocols"].items():
         metrics = ", ".join(f"{k} {v:.3g}" for k, v in result["metrics"].items())

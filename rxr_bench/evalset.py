@@ -1,15 +1,24 @@
 """Evaluation reset sets: the fixed states every method is evaluated from.
 
 The paper validates on "reset states from paths extracted from the largest tree". For a task,
-object, simulator and budget the suite grows one evaluation tree (``budget.eval_tree_nodes``
-nodes, growth seed ``EVAL_TREE_SEED``), extracts the task's paths from it (the most-rotated
+object, simulator and budget the suite grows ``budget.eval_tree_count`` evaluation trees
+(growth seeds ``EVAL_TREE_SEED``, ``EVAL_TREE_SEED + 1``, ..., sharing
+``budget.eval_tree_nodes`` nodes), extracts the task's paths from each (the most-rotated
 paths for gait, paths to the root for g2r, every node for reorient), and draws
-``budget.eval_episodes`` of the path nodes (the root excluded) with ``EVAL_SET_SEED``,
-together with the goals of goal tasks. Only path nodes that hold the object for a whole
-episode under constant setpoints (:func:`rxr_bench.resets.episode_check`) are drawn, so an
-evaluation measures the policy, not start states that fall by themselves. Training trees
+``budget.eval_episodes`` of the path nodes (the root excluded) with ``EVAL_SET_SEED``, an
+equal share from each tree, together with the goals of goal tasks. Only path nodes that hold
+the object for a whole episode under constant setpoints
+(:func:`rxr_bench.resets.episode_check`) are drawn, so an evaluation measures the policy, not
+start states that fall by themselves. Training trees
 are grown with other seeds (the ``rxr_tree`` source uses ``tree_seed`` 0), so evaluation
 states are never a method's own training resets.
+
+Version 3: several evaluation trees (``small``: eight of 500 nodes, four states each) instead
+of one of 1,000. One tree explores one family of finger configurations, and its 32 states lie
+on a few paths, so a single tree's set measured mostly which family it happened to grow:
+sets built the version-2 way from five tree seeds (1,000 nodes, 32 states each) gave the
+same policy (rxr_ipt, cube, small budget, seed 0) drop rates of 0.53, 0.16, 0.25 and 0.97
+and returns from -32.5 to -0.6, and ``hold`` returns from -2.4 to +9.9 (docs/learning.md).
 
 Version 2: states that hold a whole episode (version 1 drew from every path node; 53 % of
 the cube's and 69 % of the U's 32 states dropped within 10 s with the setpoints held).
@@ -29,18 +38,22 @@ from rxr_bench.budgets import Budget
 from rxr_bench.resets import episode_check
 from rxr_bench.simulator import Simulator
 from rxr_bench.task import Task
-from rxr_bench.tree.cache import grow_or_load
+from rxr_bench.tree.forest import grow_forest
 from rxr_bench.tree.grrt import TreeParams
 from rxr_bench.tree.holds import node_holds
-from rxr_bench.tree.paths import extract
 from rxr_bench.tree.space import space_for_task
 from rxr_bench.tree.store import TreeStore
 
-EVAL_SET_VERSION = "2"
+EVAL_SET_VERSION = "3"
 EVAL_TREE_SEED = 1_000_003
-"""Growth seed of evaluation trees; training trees use small seeds (0 by default)."""
+"""Growth seed of the first evaluation tree (the others follow it); training trees use small
+seeds (0 by default)."""
 EVAL_SET_SEED = 20_240_601
 """Seed that draws the evaluation states from the paths, and the goals."""
+VALIDATION_TREE_SEED = 2_000_003
+"""Growth seed of validation trees (:mod:`rxr_bench.validation`): neither a training tree's
+nor the evaluation tree's, so choosing a checkpoint on them never looks at evaluation states."""
+VALIDATION_SET_SEED = 20_240_602
 EVAL_PATH_SHARE = 0.2
 """Share of the evaluation tree's nodes the extracted paths hold (the paper's reset share,
 2x10^4 of 10^5)."""
@@ -54,7 +67,12 @@ class EvalSet:
     states: np.ndarray
     goals: np.ndarray
     tree_key: str
+    """The trees' cache keys, joined with ``+``."""
     tree_nodes: int
+    """Nodes of all the trees together."""
+    tree_seed: int = EVAL_TREE_SEED
+    """Seed of the first tree; the others follow it."""
+    tree_count: int = 1
     candidates: int = 0
     """Path nodes that held a whole episode (what the states were drawn from)."""
     path_nodes: int = 0
@@ -82,7 +100,8 @@ class EvalSet:
             "episodes": len(self),
             "tree_key": self.tree_key,
             "tree_nodes": self.tree_nodes,
-            "tree_seed": EVAL_TREE_SEED,
+            "tree_seed": self.tree_seed,
+            "tree_count": self.tree_count,
             "hold_check": self.hold_check,
             "candidates": self.candidates,
             "path_nodes": self.path_nodes,
@@ -100,32 +119,80 @@ def build_eval_set(
 ) -> EvalSet:
     """The evaluation set for ``task`` on ``sim``'s object under ``budget`` (grown once,
     then loaded from the tree cache)."""
-    params = TreeParams(space=space_for_task(task.name), kmax=budget.kmax, seed=EVAL_TREE_SEED)
-    result = grow_or_load(sim, params, budget.eval_tree_nodes, store, progress=progress)
-    tree = result.tree
-    paths = extract(tree, task.name, max(1, round(EVAL_PATH_SHARE * len(tree))), EVAL_SET_SEED)
-    path_nodes = paths.nodes[paths.nodes != 0] if len(paths.nodes) > 1 else paths.nodes
+    return build_state_set(
+        sim, task, object_name, budget, EVAL_TREE_SEED, EVAL_SET_SEED, budget.eval_episodes,
+        store, progress,
+    )  # fmt: skip
+
+
+def build_validation_set(
+    sim: Simulator,
+    task: Task,
+    object_name: str,
+    budget: Budget,
+    store: TreeStore | None = None,
+    progress: bool = False,
+) -> EvalSet:
+    """The states training validates on (``budget.validation_states`` of them), drawn as the
+    evaluation set is from a tree of the same size grown with ``VALIDATION_TREE_SEED``."""
+    return build_state_set(
+        sim, task, object_name, budget, VALIDATION_TREE_SEED, VALIDATION_SET_SEED,
+        budget.validation_states, store, progress,
+    )  # fmt: skip
+
+
+def build_state_set(
+    sim: Simulator,
+    task: Task,
+    object_name: str,
+    budget: Budget,
+    tree_seed: int,
+    draw_seed: int,
+    count: int,
+    store: TreeStore | None = None,
+    progress: bool = False,
+) -> EvalSet:
+    """``count`` path states that hold a whole episode, drawn with ``draw_seed`` in equal
+    shares from ``budget.eval_tree_count`` trees of seeds ``tree_seed``, ``tree_seed + 1``,
+    ... sharing ``budget.eval_tree_nodes`` nodes (with the goals)."""
+    params = TreeParams(space=space_for_task(task.name), kmax=budget.kmax, seed=tree_seed)
+    trees = budget.eval_tree_count
+    path_share = max(trees, round(EVAL_PATH_SHARE * budget.eval_tree_nodes))
+    forest = grow_forest(
+        sim, params, task.name, budget.eval_tree_nodes, path_share, trees, store, progress
+    )
     check = episode_check(task, sim)
-    holds = node_holds(sim, tree, result.key, path_nodes, check, store, progress)
-    candidates = path_nodes[holds]
-    if len(candidates) == 0:
+    rng = np.random.default_rng(draw_seed)
+    pools = []
+    for grown in forest:
+        nodes = grown.paths.nodes
+        path_nodes = nodes[nodes != 0] if len(nodes) > 1 else nodes
+        holds = node_holds(sim, grown.result.tree, grown.result.key, path_nodes, check, store,
+                           progress)  # fmt: skip
+        pools.append((grown, path_nodes, path_nodes[holds]))
+    filled = [pool for pool in pools if len(pool[2])]
+    if not filled:
         raise RuntimeError(
             f"no evaluation-tree state of {object_name} holds the object for {check.seconds:g} s"
         )
-    rng = np.random.default_rng(EVAL_SET_SEED)
-    count = budget.eval_episodes
-    chosen = rng.choice(candidates, size=count, replace=count > len(candidates))
+    states = []
+    for index, (grown, _, candidates) in enumerate(filled):  # equal shares, the rest first
+        share = count // len(filled) + (index < count % len(filled))
+        chosen = rng.choice(candidates, size=share, replace=share > len(candidates))
+        states.append(grown.result.tree.states[np.sort(chosen)])
     root_quat = sim.object_pose(sim.initial_state())[1]
     goals = task.goal_for(root_quat, rng, count)
     return EvalSet(
         task=task.name,
         object=object_name,
         simulator=sim.name,
-        states=tree.states[np.sort(chosen)].copy(),
+        states=np.concatenate(states).copy(),
         goals=np.asarray(goals, dtype=float),
-        tree_key=result.key,
-        tree_nodes=len(tree),
-        candidates=len(candidates),
-        path_nodes=len(path_nodes),
+        tree_key="+".join(grown.result.key for grown in forest),
+        tree_nodes=sum(len(grown.result.tree) for grown in forest),
+        tree_seed=tree_seed,
+        tree_count=trees,
+        candidates=sum(len(pool[2]) for pool in pools),
+        path_nodes=sum(len(pool[1]) for pool in pools),
         hold_check=check.tag,
     )

@@ -39,6 +39,7 @@ from rxr_bench.checkpoints import read_checkpoint, to_arrays, to_tensors
 from rxr_bench.hand import HAND
 from rxr_bench.ppo_config import LR_RANGE, PPOConfig
 from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.validation import better
 
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines would drown progress
 
@@ -106,6 +107,8 @@ class GaussianActor(nn.Module):
         self.norm = RunningNorm(obs, config.obs_clip)
         self.net = mlp(obs, config.hidden, actions)
         self.log_std = nn.Parameter(torch.full((actions,), math.log(config.init_std)))
+        if config.final_std > 0:  # scheduled by the trainer (PPOTrainer.schedule_std)
+            self.log_std.requires_grad_(False)
         self.limit = config.action_limit
         last = self.net[-1]
         with torch.no_grad():
@@ -198,6 +201,16 @@ class ActorCritic:
         self.critic.load_state_dict(state["critic"])
 
 
+def deterministic(net: ActorCritic) -> Callable[[np.ndarray], np.ndarray]:
+    """The actor's deterministic policy (the squashed mean action) on numpy observations."""
+
+    @torch.no_grad()
+    def policy(observations: np.ndarray) -> np.ndarray:
+        return net.actor.mean_action(torch.from_numpy(observations)).numpy()
+
+    return policy
+
+
 class EpisodeTracker:
     """Returns, lengths, success and rotation of the episodes finished in collected batches."""
 
@@ -287,6 +300,8 @@ class PPOTrainer:
         minibatch: int,
         seed: int,
         checkpoint: Path,
+        validator: Callable[[Any, int], dict[str, float]] | None = None,
+        validate_every: int = 0,
     ) -> None:
         self.env, self.net, self.config = env, net, config
         self.total_steps = total_steps
@@ -312,6 +327,10 @@ class PPOTrainer:
         self.wall_offset = 0.0
         self.curve: list[CurveRow] = []
         self.tracker = EpisodeTracker(env.batch.n)
+        self.validator, self.validate_every = validator, validate_every
+        self.validation: list[dict[str, float]] = []
+        self.best: dict[str, Any] | None = None
+        """The weights with the best validation score so far: ``steps``, ``net``, ``row``."""
 
     # -- checkpoints ---------------------------------------------------------------------
     def save(self) -> None:
@@ -322,6 +341,8 @@ class PPOTrainer:
                 "steps": self.steps,
                 "wall_time": self.wall_time(),
                 "curve": self.curve,
+                "validation": self.validation,
+                "best": self.best,
                 "config": asdict(self.config),
                 # Everything else the next iteration depends on, so that a resumed run is
                 # the uninterrupted one, number for number:
@@ -344,6 +365,8 @@ class PPOTrainer:
         self.wall_offset = float(state["wall_time"])
         self.started = None
         self.curve = list(state["curve"])
+        self.validation = list(state.get("validation") or [])
+        self.best = state.get("best")
         torch.set_rng_state(state["torch_rng"])
         # A step-0 checkpoint precedes the collector's first reset, which must still happen.
         self.env.load_state_dict(to_arrays(state["env"]), continue_episodes=self.steps > 0)
@@ -379,13 +402,21 @@ class PPOTrainer:
             batch_size=self.minibatch,
         )
         tracker = self.tracker
+        self.schedule_std()
+        if self.steps == 0:
+            self.validate()  # the starting policy (untrained, or pre-trained) is a candidate
         try:
             for batch in collector:
                 self.update(batch, buffer)
                 finished = tracker.update(batch)
-                self.steps += batch.numel()
+                before, self.steps = self.steps, self.steps + batch.numel()
+                self.schedule_std()
                 row = self.curve_row(finished)
                 self.curve.append(row)
+                every = self.validate_every
+                if every > 0 and (self.steps // every > before // every
+                                  or self.steps >= self.total_steps):  # fmt: skip
+                    self.validate()
                 self.save()
                 if on_iteration is not None:
                     on_iteration(self, row)
@@ -393,6 +424,30 @@ class PPOTrainer:
                     break
         finally:
             collector.shutdown()
+
+    def schedule_std(self) -> None:
+        """Set the action std for the next collection (``PPOConfig.final_std``)."""
+        start, end = self.config.init_std, self.config.final_std
+        if end <= 0:
+            return
+        progress = min(1.0, self.steps / max(1, self.total_steps))
+        log_std = math.log(start) + progress * (math.log(end) - math.log(start))
+        self.net.actor.log_std.data.fill_(log_std)
+
+    def validate(self) -> None:
+        """Score the deterministic policy on the validation states; keep it if it is the best
+        so far (:mod:`rxr_bench.validation`)."""
+        if self.validator is None or self.validate_every <= 0:
+            return
+        row = self.validator(deterministic(self.net), self.steps)
+        self.validation.append(row)
+        if better(row, None if self.best is None else self.best["row"]):
+            self.best = {
+                "steps": self.steps,
+                "row": row,
+                "net": {k: {n: t.clone() for n, t in v.items()}
+                        for k, v in self.net.state_dict().items()},
+            }  # fmt: skip
 
     def update(self, batch: TensorDictBase, buffer: ReplayBuffer) -> None:
         with torch_threads(LEARNING_THREADS):

@@ -35,6 +35,10 @@ class PPOConfig:
     """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step. It
     barely moves in a small-budget run (0.49 after 250k steps). 0.2 gave better training
     returns but a worse evaluation (row C)."""
+    final_std: float = 0.0
+    """When above 0, the action std is not learned but follows a schedule from ``init_std``
+    at the first PPO step to this at the last (geometric), so the mean action is last
+    optimised for the near-noiseless execution it is evaluated with. 0 = learned std."""
     obs_clip: float = 5.0
     actor_output_gain: float = 0.01
     """Scale of the actor's last layer at initialisation (its bias starts at 0), so the

@@ -35,7 +35,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 
 from rxr_bench import SUITE_VERSION, __version__
@@ -45,9 +44,9 @@ from rxr_bench.build import build_simulator
 from rxr_bench.checkpoints import read_checkpoint
 from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.errors import RxrBenchError, UsageError
-from rxr_bench.evalset import build_eval_set
+from rxr_bench.evalset import build_eval_set, build_validation_set
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOTrainer
+from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic
 from rxr_bench.ppo_config import ppo_config
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
@@ -57,6 +56,7 @@ from rxr_bench.reference import Policy, reference_policy
 from rxr_bench.resets import ResetSource
 from rxr_bench.resolve import ResolvedRun, RunRequest, resolve_run
 from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.validation import Validator
 
 CURVE_FIELDS = (
     "steps",
@@ -67,6 +67,7 @@ CURVE_FIELDS = (
     "mean_rotation_z",
     "episodes",
 )
+VALIDATION_FIELDS = ("steps", "mean_return", "drop_rate", "mean_rotation_z")
 SIM_THREADS = 2
 
 
@@ -188,12 +189,15 @@ class Run:
             {"status": status, "time": time.strftime("%Y-%m-%dT%H:%M:%S%z"), **extra},
         )
 
-    def write_curve(self, rows: list[dict[str, float]]) -> None:
+    def write_csv(self, name: str, fields: tuple[str, ...], rows: list[dict[str, float]]) -> None:
         buffer = io.StringIO()
-        writer = csv.DictWriter(buffer, fieldnames=CURVE_FIELDS, extrasaction="ignore")
+        writer = csv.DictWriter(buffer, fieldnames=fields, extrasaction="ignore")
         writer.writeheader()
         writer.writerows(rows)
-        write_text(self.directory / "curve.csv", buffer.getvalue())
+        write_text(self.directory / name, buffer.getvalue())
+
+    def write_curve(self, rows: list[dict[str, float]]) -> None:
+        self.write_csv("curve.csv", CURVE_FIELDS, rows)
 
     def write_evaluation(self, evaluation: dict[str, Any]) -> None:
         write_json(self.directory / "evaluation.json", evaluation)
@@ -232,7 +236,9 @@ class Run:
         if reference is not None:
             return reference_policy(reference, sim.hand.n_joints, request.seed), 0
         state = self.load_checkpoint()
-        return deterministic(self.load_net(task, sim, state)), int(state["steps"])
+        chosen = chosen_weights(state)
+        net = self.load_net(task, sim, {"net": chosen["net"]})
+        return deterministic(net), int(chosen["steps"])
 
     def evaluate_checkpoint(self, record: Path | None = None) -> dict[str, Any]:
         """Evaluate the run's latest checkpoint, or its reference policy (as ``rxr-bench
@@ -244,10 +250,14 @@ class Run:
         sim = self._simulator(request)
         try:
             task = load_task(request.task, request.task_options)
-            policy, _ = self.policy(task, sim)
-            return evaluate_policy(
+            policy, steps = self.policy(task, sim)
+            evaluation = evaluate_policy(
                 policy, task, sim, request, budget, self.progress, record, config
             )
+            if self.checkpoint.exists():
+                chosen_by = chosen_weights(self.load_checkpoint())["chosen_by"]
+                evaluation["weights"] = {"steps": steps, "chosen_by": chosen_by}
+            return evaluation
         finally:
             sim.close()
 
@@ -335,6 +345,7 @@ class Run:
                 budget.minibatch,
                 request.seed,
                 self.checkpoint,
+                *self._validation(sim, task, request, budget),
             )
             if self.checkpoint.exists():
                 trainer.load()
@@ -358,6 +369,10 @@ class Run:
             env.set_total_steps(trainer.steps)  # schedules count PPO steps, not pre-training's
             self._train(trainer, budget)
             batch.set_training_progress(None)  # evaluate on the plain simulator
+            chosen = chosen_weights(
+                {"net": net.state_dict(), "steps": trainer.steps, "best": trainer.best}
+            )
+            net.load_state_dict(chosen["net"])  # the weights validation chose, or the last
             self._stage("evaluate")
             evaluation = evaluate_policy(
                 deterministic(net),
@@ -369,6 +384,7 @@ class Run:
                 self.record,
                 self.config(),
             )
+            evaluation["weights"] = {k: chosen[k] for k in ("steps", "chosen_by")}
             self.write_evaluation(evaluation)
         finally:
             sim.close()
@@ -392,6 +408,13 @@ class Run:
             "evaluation": evaluation,
         }
 
+    def _validation(self, sim, task, request: RunRequest, budget: Budget) -> tuple[Any, int]:
+        """The trainer's validator and interval (none when the budget validates nothing)."""
+        if budget.validation_states <= 0 or budget.validation_every <= 0:
+            return None, 0
+        states = build_validation_set(sim, task, request.object, budget, progress=self.progress)
+        return Validator(task, sim, states), budget.validation_every
+
     def _stage(self, name: str) -> None:
         if self.log:
             print(f"rxr-bench run: {name} ({self.directory})", file=sys.stderr, flush=True)
@@ -403,6 +426,8 @@ class Run:
 
         def on_iteration(t: PPOTrainer, row: dict[str, float]) -> None:
             self.write_curve(t.curve)
+            if t.validation:
+                self.write_csv("validation.csv", VALIDATION_FIELDS, t.validation)
             bar.update_to(min(t.steps, budget.train_steps), ret=f"{row['mean_return']:.2f}")
 
         try:
@@ -434,14 +459,13 @@ def load_protocols(task: str, budget: Budget | None = None) -> list[Protocol]:
     return protocols
 
 
-def deterministic(net: ActorCritic) -> Policy:
-    """The actor's deterministic policy (the squashed mean action) on numpy observations."""
-
-    @torch.no_grad()
-    def policy(observations: np.ndarray) -> np.ndarray:
-        return net.actor.mean_action(torch.from_numpy(observations)).numpy()
-
-    return policy
+def chosen_weights(state: dict[str, Any]) -> dict[str, Any]:
+    """The weights a checkpoint is evaluated with: the best on validation when the run
+    validated (:mod:`rxr_bench.validation`), else the last; with their training ``steps``."""
+    best = state.get("best")
+    if best is not None:
+        return {"net": best["net"], "steps": int(best["steps"]), "chosen_by": "validation"}
+    return {"net": state["net"], "steps": int(state["steps"]), "chosen_by": "last"}
 
 
 @torch.no_grad()

@@ -165,15 +165,27 @@ def test_evaluate_command_reproduces_the_run(
 
 
 def test_eval_set_states_hold_a_whole_episode_with_the_setpoints_held(parts, monkeypatch):
-    """Evaluation set v2: every state keeps the object for the task's whole episode under
-    constant setpoints (simulated afresh here), so a table measures policies, not falls."""
+    """Evaluation set v3: every state keeps the object for the task's whole episode under
+    constant setpoints (simulated afresh here), so a table measures policies, not falls; the
+    states come in equal shares from the budget's evaluation trees (seeds in a row)."""
     task, sim, cache = parts
     monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
-    eval_set = build_eval_set(sim, task, "cube", get_budget("smoke"), TreeStore(cache))
+    store = TreeStore(cache)
+    budget = get_budget("smoke")
+    eval_set = build_eval_set(sim, task, "cube", budget, store)
     described = eval_set.describe()
-    assert described["version"] == "2" and described["hold_check"] == "episode-20s-c1"
+    assert described["version"] == "3" and described["hold_check"] == "episode-20s-c1"
     assert 0 < described["candidates"] <= described["path_nodes"]
+    assert described["tree_count"] == budget.eval_tree_count == 2
     assert episode_check(task, sim).run(sim, eval_set.states).all()
+    trees = [store.load(key)[0] for key in eval_set.tree_key.split("+")]
+    assert len(trees) == 2
+    owner = [
+        [i for i, tree in enumerate(trees) if (tree.states == state).all(axis=1).any()]
+        for state in eval_set.states
+    ]
+    assert all(len(o) == 1 for o in owner)  # every state is a node of exactly one tree
+    assert [o[0] for o in owner] == [0] * 5 + [1] * 5  # 10 states: five from each
 
 
 def test_revolutions_trials_start_from_the_placed_grasp(parts, monkeypatch) -> None:

@@ -104,13 +104,46 @@ def test_leaderboard_over_the_smoke_runs(
         "gait · revolutions · median_revolutions",
     ]
     for block in blocks:
-        assert "budget smoke v3" in block
+        assert "budget smoke v4" in block
         lines = [line for line in block.splitlines() if line.startswith("|")]
         assert lines[0] == "| " + " | ".join(["category", "object", "simulator", *methods,
                                                "commit"]) + " |"  # fmt: skip
         assert len(lines) == 3 and lines[2].startswith("| easy | cube | mujoco | ")
         assert lines[2].count("(n=1)") == len(methods)  # one seed: no interval
     assert "Not included" not in markdown
+
+
+def test_validation_chooses_the_weights_a_run_is_evaluated_with(
+    shared_cache: Path, smoke_runs: Path
+) -> None:
+    """The smoke budget validates before training and every 2,048 steps; the run is
+    evaluated with the weights that scored best on the validation states (states of their
+    own tree, none of them an evaluation state), and ``evaluate`` uses the same weights."""
+    from rxr_bench.evalset import build_eval_set, build_validation_set
+
+    directory = smoke_runs / "rxr"
+    if not (directory / "evaluation.json").exists():  # selected alone
+        _run("rxr", directory)
+    rows = list(csv.DictReader((directory / "validation.csv").open()))
+    assert [int(float(r["steps"])) for r in rows] == [0, 2048, 3072]
+    returns = [float(r["mean_return"]) for r in rows]
+    best = int(float(rows[int(np.argmax(returns))]["steps"]))  # the first of equal bests
+    evaluation = json.loads((directory / "evaluation.json").read_text())
+    assert evaluation["weights"] == {"steps": best, "chosen_by": "validation"}
+    run = Run(directory, progress=False, log=False)
+    again = run.evaluate_checkpoint()
+    assert again["weights"] == evaluation["weights"]
+    assert again["protocols"] == evaluation["protocols"]
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    try:
+        validation = build_validation_set(sim, task, "cube", get_budget("smoke"))
+        evaluation_set = build_eval_set(sim, task, "cube", get_budget("smoke"))
+    finally:
+        sim.close()
+    assert len(validation) == get_budget("smoke").validation_states
+    assert validation.tree_key != evaluation_set.tree_key
+    shared = (validation.states[:, None] == evaluation_set.states[None]).all(-1)
+    assert not shared.any()
 
 
 def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(shared_cache: Path, tmp_path: Path) -> None:
@@ -278,6 +311,9 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
     rows = _curve_without_wall_time(killed)
     assert [int(float(r["steps"])) for r in rows] == list(range(512, 6144 + 1, 512))
     assert rows == _curve_without_wall_time(whole)
+    validation = (killed / "validation.csv").read_text()
+    assert validation == (whole / "validation.csv").read_text()
+    assert validation.count("\n") == 1 + 4  # header; steps 0, 2048, 4096, 6144
     evaluation = json.loads((killed / "evaluation.json").read_text())
     assert evaluation == json.loads((whole / "evaluation.json").read_text())
 

@@ -88,3 +88,29 @@ def test_the_adaptive_learning_rate_follows_the_kl(tmp_path) -> None:
         assert fixed.optimizer.param_groups[0]["lr"] == PPOConfig().learning_rate
     finally:
         sim.close()
+
+
+@pytest.mark.parametrize("final_std", [0.0, 0.05])
+def test_a_final_std_schedules_the_action_noise_instead_of_learning_it(
+    tmp_path, final_std: float
+) -> None:
+    """With ``final_std`` the std follows init_std -> final_std over the run (geometric) and
+    no gradient moves it; without, PPO's updates move the learned std off its start."""
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
+    try:
+        env = RxrTorchEnv(EpisodeBatch(task, sim, 4), None, seed=0)
+        config = PPOConfig(init_std=0.5, final_std=final_std)
+        net = ActorCritic.create(env.batch.observation_space.shape[0], env.batch.critic_size,
+                                 15, config)  # fmt: skip
+        trainer = PPOTrainer(env, net, config, 256, 32, 2, 64, 0, tmp_path / "c.pt")
+        seen = []
+        trainer.train(lambda t, row: seen.append(float(t.net.actor.log_std.exp().mean())))
+    finally:
+        sim.close()
+    std = net.actor.log_std.exp()
+    if final_std > 0:
+        expected = [0.5 * (0.1 ** (k / 2)) for k in (1, 2)]  # after 128 and 256 of 256 steps
+        assert seen == pytest.approx(expected, rel=1e-5)
+        assert torch.allclose(std, torch.full_like(std, 0.05))
+    else:
+        assert not torch.allclose(std, torch.full_like(std, 0.5))
