@@ -38,7 +38,9 @@ class PPOConfig:
     final_std: float = 0.0
     """When above 0, the action std is not learned but follows a schedule from ``init_std``
     at the first PPO step to this at the last (geometric), so the mean action is last
-    optimised for the near-noiseless execution it is evaluated with. 0 = learned std."""
+    optimised for the near-noiseless execution it is evaluated with. 0 = learned std. Off:
+    0.05 scored -17.3 / -14.8 / -18.4 on evaluation set v3 against the main job's -10.5 /
+    -10.2 / -12.7 (seeds 0-2, docs/learning.md row X1)."""
     obs_clip: float = 5.0
     actor_output_gain: float = 0.01
     """Scale of the actor's last layer at initialisation (its bias starts at 0), so the

@@ -1,0 +1,39 @@
+"""Shared helpers of the measurement scripts behind docs/learning.md."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from rxr_bench.build import build_simulator
+from rxr_bench.envs import load_task
+from rxr_bench.plugins import get_registry
+from rxr_bench.ppo import deterministic
+from rxr_bench.runner import Run
+
+Policy = Callable[[np.ndarray], np.ndarray]
+
+
+def parts(obj: str = "cube"):
+    """The gait task and a one-thread MuJoCo simulator of ``obj``."""
+    torch.set_num_threads(1)
+    sim = build_simulator(get_registry(), "mujoco", obj, options={"nthread": 1})
+    return load_task("gait"), sim
+
+
+def hold(observations: np.ndarray) -> np.ndarray:
+    return np.zeros((len(observations), 15), dtype=np.float32)
+
+
+def checkpoint_policy(directory: Path, task, sim) -> tuple[Policy, int]:
+    """The deterministic policy of the last weights in a run directory's checkpoint."""
+    state = torch.load(directory / "checkpoint.pt", weights_only=True)
+    net = Run(directory, progress=False, log=False).load_net(task, sim, state)
+    return deterministic(net), int(state["steps"])
+
+
+def summary(row: dict[str, float]) -> str:
+    return f"{row['mean_return']:7.2f} / {row['drop_rate']:.2f} / {row['mean_rotation_z']:5.2f}"
