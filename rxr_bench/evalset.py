@@ -109,6 +109,22 @@ class EvalSet:
         }
 
 
+@dataclass(frozen=True)
+class StateSetKind:
+    """Which fixed set of start states: its trees' first seed, its drawing seed, and the
+    budget field that sizes it."""
+
+    tree_seed: int
+    draw_seed: int
+    size_field: str
+
+
+EVALUATION = StateSetKind(EVAL_TREE_SEED, EVAL_SET_SEED, "eval_episodes")
+VALIDATION = StateSetKind(VALIDATION_TREE_SEED, VALIDATION_SET_SEED, "validation_states")
+"""The states training validates on (:mod:`rxr_bench.validation`): drawn as the evaluation
+set is, from as many trees of the same size with seeds of their own."""
+
+
 def build_eval_set(
     sim: Simulator,
     task: Task,
@@ -116,28 +132,13 @@ def build_eval_set(
     budget: Budget,
     store: TreeStore | None = None,
     progress: bool = False,
+    kind: StateSetKind = EVALUATION,
 ) -> EvalSet:
-    """The evaluation set for ``task`` on ``sim``'s object under ``budget`` (grown once,
-    then loaded from the tree cache)."""
+    """The evaluation set (or another ``kind`` of fixed set) for ``task`` on ``sim``'s object
+    under ``budget`` (grown once, then loaded from the tree cache)."""
     return build_state_set(
-        sim, task, object_name, budget, EVAL_TREE_SEED, EVAL_SET_SEED, budget.eval_episodes,
-        store, progress,
-    )  # fmt: skip
-
-
-def build_validation_set(
-    sim: Simulator,
-    task: Task,
-    object_name: str,
-    budget: Budget,
-    store: TreeStore | None = None,
-    progress: bool = False,
-) -> EvalSet:
-    """The states training validates on (``budget.validation_states`` of them), drawn as the
-    evaluation set is from a tree of the same size grown with ``VALIDATION_TREE_SEED``."""
-    return build_state_set(
-        sim, task, object_name, budget, VALIDATION_TREE_SEED, VALIDATION_SET_SEED,
-        budget.validation_states, store, progress,
+        sim, task, object_name, budget, kind.tree_seed, kind.draw_seed,
+        getattr(budget, kind.size_field), store, progress,
     )  # fmt: skip
 
 

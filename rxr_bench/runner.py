@@ -44,7 +44,7 @@ from rxr_bench.build import build_simulator
 from rxr_bench.checkpoints import read_checkpoint
 from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.errors import RxrBenchError, UsageError
-from rxr_bench.evalset import build_eval_set, build_validation_set
+from rxr_bench.evalset import VALIDATION, build_eval_set
 from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic
 from rxr_bench.ppo_config import ppo_config
@@ -412,7 +412,9 @@ class Run:
         """The trainer's validator and interval (none when the budget validates nothing)."""
         if budget.validation_states <= 0 or budget.validation_every <= 0:
             return None, 0
-        states = build_validation_set(sim, task, request.object, budget, progress=self.progress)
+        states = build_eval_set(
+            sim, task, request.object, budget, progress=self.progress, kind=VALIDATION
+        )
         return Validator(task, sim, states), budget.validation_every
 
     def _stage(self, name: str) -> None:

@@ -3,8 +3,8 @@ the checkpoint a run is evaluated with.
 
 Every ``budget.validation_every`` PPO steps (and once before the first update) the trainer
 runs the current deterministic policy for one episode from each of the budget's
-``validation_states`` validation states (:func:`rxr_bench.evalset.build_validation_set`: a
-tree of the evaluation tree's size grown with its own seed) and scores them with the
+``validation_states`` validation states (:data:`rxr_bench.evalset.VALIDATION`: drawn as
+the evaluation set is, from trees grown with seeds of their own) and scores them with the
 ``returns`` protocol. The run keeps the weights that scored the highest mean validation
 return (the earliest on a tie) and is evaluated with those, so a policy that overfits its
 own training resets late in training does not replace a better one. The validation states

@@ -119,7 +119,7 @@ def test_validation_chooses_the_weights_a_run_is_evaluated_with(
     """The smoke budget validates before training and every 2,048 steps; the run is
     evaluated with the weights that scored best on the validation states (states of their
     own tree, none of them an evaluation state), and ``evaluate`` uses the same weights."""
-    from rxr_bench.evalset import build_eval_set, build_validation_set
+    from rxr_bench.evalset import VALIDATION, build_eval_set
 
     directory = smoke_runs / "rxr"
     if not (directory / "evaluation.json").exists():  # selected alone
@@ -136,7 +136,7 @@ def test_validation_chooses_the_weights_a_run_is_evaluated_with(
     assert again["protocols"] == evaluation["protocols"]
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     try:
-        validation = build_validation_set(sim, task, "cube", get_budget("smoke"))
+        validation = build_eval_set(sim, task, "cube", get_budget("smoke"), kind=VALIDATION)
         evaluation_set = build_eval_set(sim, task, "cube", get_budget("smoke"))
     finally:
         sim.close()
