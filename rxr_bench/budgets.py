@@ -34,9 +34,10 @@ trials of 10 s (``trial_seconds``; every other budget keeps the protocol's 60 s)
 test suite's PyBullet runs evaluate in seconds. 4 (``small``, ``smoke``), 2 (``mini``,
 ``medium``): the evaluation set is drawn from several evaluation trees (``eval_tree_count``:
 eight of 500 nodes for ``small`` and ``medium``, four of 500 for ``mini``, two of 30 for
-``smoke``; evaluation set v3), and ``smoke`` validates during training
-(``validation_states``, ``validation_every``; :mod:`rxr_bench.validation`). The eight
-evaluation trees and their checks add about 3.5 minutes to a run from an empty cache.
+``smoke``; evaluation set v3). The eight evaluation trees and their checks add about 3.5
+minutes to a run from an empty cache. No budget validates during training by default
+(``validation_states``, ``validation_every``; :mod:`rxr_bench.validation`): ``--set``
+turns it on.
 """
 
 from __future__ import annotations
@@ -103,7 +104,6 @@ BUDGETS: dict[str, Budget] = {
         train_steps=3072, num_envs=8, rollout_steps=64, ppo_epochs=2, minibatch=256,
         bc_epochs=30, critic_steps=1024, eval_episodes=10, eval_tree_nodes=60, seeds=1,
         gc_anneal_steps=2048, sgs_pool=16, trial_seconds=10, eval_tree_count=2,
-        validation_states=4, validation_every=2048,
     ),
     "mini": Budget(
         name="mini", version="2", tree_nodes=1500, reset_nodes=300, kmax=16,

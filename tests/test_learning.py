@@ -26,6 +26,8 @@ from rxr_bench.torch_env import RxrTorchEnv
 from tests.conftest import SCRIPTS, CliRunner
 
 METHODS = ["rxr", "rxr_ipt", "sgs", "er", "fi", "fi_ipt", "gc"]
+VALIDATES = ["--set", "validation_states=4", "--set", "validation_every=2048"]
+"""Budget overrides that make a smoke run validate before training and every 2,048 steps."""
 
 
 @pytest.fixture(scope="module")
@@ -114,16 +116,18 @@ def test_leaderboard_over_the_smoke_runs(
 
 
 def test_validation_chooses_the_weights_a_run_is_evaluated_with(
-    shared_cache: Path, smoke_runs: Path
+    shared_cache: Path, tmp_path: Path
 ) -> None:
-    """The smoke budget validates before training and every 2,048 steps; the run is
-    evaluated with the weights that scored best on the validation states (states of their
-    own tree, none of them an evaluation state), and ``evaluate`` uses the same weights."""
+    """A smoke run that validates before training and every 2,048 steps is evaluated with
+    the weights that scored best on the validation states (states of their own trees, none
+    of them an evaluation state), and ``evaluate`` uses the same weights."""
     from rxr_bench.evalset import VALIDATION, build_eval_set
 
-    directory = smoke_runs / "rxr"
-    if not (directory / "evaluation.json").exists():  # selected alone
-        _run("rxr", directory)
+    directory = tmp_path / "rxr"
+    budget = override(get_budget("smoke"), VALIDATES[1::2])
+    request = RunRequest(method="rxr", task="gait", object="cube")
+    Run.create(resolve_run(get_registry(), request), budget, directory, progress=False,
+               log=False).execute()  # fmt: skip
     rows = list(csv.DictReader((directory / "validation.csv").open()))
     assert [int(float(r["steps"])) for r in rows] == [0, 2048, 3072]
     returns = [float(r["mean_return"]) for r in rows]
@@ -136,11 +140,11 @@ def test_validation_chooses_the_weights_a_run_is_evaluated_with(
     assert again["protocols"] == evaluation["protocols"]
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     try:
-        validation = build_eval_set(sim, task, "cube", get_budget("smoke"), kind=VALIDATION)
-        evaluation_set = build_eval_set(sim, task, "cube", get_budget("smoke"))
+        validation = build_eval_set(sim, task, "cube", budget, kind=VALIDATION)
+        evaluation_set = build_eval_set(sim, task, "cube", budget)
     finally:
         sim.close()
-    assert len(validation) == get_budget("smoke").validation_states
+    assert len(validation) == budget.validation_states == 4
     assert validation.tree_key != evaluation_set.tree_key
     shared = (validation.states[:, None] == evaluation_set.states[None]).all(-1)
     assert not shared.any()
@@ -275,7 +279,7 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
     env = {**os.environ, "RXR_BENCH_CACHE": str(shared_cache)}
     base = [str(SCRIPTS / "rxr-bench"), "run", "--method", "er", "--task", "gait",
             "--object", "cube", "--budget", "smoke", "--set", "train_steps=6144",
-            "--no-progress", "--json"]  # fmt: skip
+            *VALIDATES, "--no-progress", "--json"]  # fmt: skip
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     done = subprocess.run([*base, "--out", str(whole)], env=env, capture_output=True,
                           text=True, timeout=300)  # fmt: skip
