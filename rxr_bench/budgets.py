@@ -10,16 +10,21 @@ including updates and resets. ``small`` (version 3), rxr_ipt on the cube from an
 cache, took 13 min 34 s: the 4,000-node tree 3.3 min (~20 nodes/s), the whole-episode check
 of its 2,400 path nodes 3.4 min (~12 states/s; 1,931 hold), imitation pre-training under
 1 min, 251,904 PPO steps in 350 s, the 1,000-node evaluation tree and its check 1.1 min, the
-evaluation 6 s. With the trees and their checks cached a run takes about 7 minutes. ``mini``
+evaluation 6 s. With the trees and their checks cached a run takes about 7 minutes.
+``small`` version 4 replaces the 1,000-node evaluation tree (1.1 min) by eight 500-node trees
+and their checks (271 s measured with two training runs beside them, about 3.5 min more
+alone), so from an empty cache the main job should take about 17 minutes alone; measured
+only with another training run beside it the whole time: 28 min 13 s (251,904 PPO steps in
+628 s; December 18). ``mini``
 (98k steps, a 1,500-node tree) is the largest budget whose table of 4 methods x 2 objects x 3
 seeds finished in about an hour on 2 cores: 53 min for those 24 runs, two at a time with one
 simulator thread each (trees already cached).
 
-``medium`` (version 1) is sized for at most 2 hours per run on 2 cores from an empty cache,
-from the rates above: the 10,000-node tree ~8 min, the check of its 6,000 path nodes ~8.5
-min, 4M PPO steps ~70-95 min, the rest a few minutes. Its evaluation set is ``small``'s (the
-same evaluation tree size and episodes give the same states), so the two budgets' figures
-describe the same states, in separate tables.
+``medium`` (version 1; version 2 changed only its evaluation set) is sized for at most 2
+hours per run on 2 cores from an empty cache, from the rates above: the 10,000-node tree ~8
+min, the check of its 6,000 path nodes ~8.5 min, 4M PPO steps ~70-95 min, the rest a few
+minutes. Its evaluation set is ``small``'s (the same evaluation trees and episodes give the
+same states), so the two budgets' figures describe the same states, in separate tables.
 
 Version history: 2 (all budgets) added the evaluation set (``eval_tree_nodes``,
 ``eval_episodes`` episodes from its paths instead of repeats of the initial grasp). 3
