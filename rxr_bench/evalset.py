@@ -187,7 +187,7 @@ def build_state_set(
         task=task.name,
         object=object_name,
         simulator=sim.name,
-        states=np.concatenate(states).copy(),
+        states=np.concatenate(states),
         goals=np.asarray(goals, dtype=float),
         tree_key="+".join(grown.result.key for grown in forest),
         tree_nodes=sum(len(grown.result.tree) for grown in forest),

@@ -231,14 +231,19 @@ class Run:
     def policy(self, task, sim) -> tuple[Policy, int]:
         """The run's deterministic policy (numpy observations -> actions) and the training
         steps behind it: the checkpoint's mean action, or the method's reference policy."""
+        policy, weights = self._policy_and_weights(task, sim)
+        return policy, 0 if weights is None else weights["steps"]
+
+    def _policy_and_weights(self, task, sim) -> tuple[Policy, dict[str, Any] | None]:
+        """The policy and which weights it runs (``steps``, ``chosen_by``; None for a
+        reference policy)."""
         request = RunRequest(**self.config()["request"])
         reference = getattr(get_registry().get("method", request.method), "reference_policy", None)
         if reference is not None:
-            return reference_policy(reference, sim.hand.n_joints, request.seed), 0
-        state = self.load_checkpoint()
-        chosen = chosen_weights(state)
+            return reference_policy(reference, sim.hand.n_joints, request.seed), None
+        chosen = chosen_weights(self.load_checkpoint())
         net = self.load_net(task, sim, {"net": chosen["net"]})
-        return deterministic(net), int(chosen["steps"])
+        return deterministic(net), {k: chosen[k] for k in ("steps", "chosen_by")}
 
     def evaluate_checkpoint(self, record: Path | None = None) -> dict[str, Any]:
         """Evaluate the run's latest checkpoint, or its reference policy (as ``rxr-bench
@@ -250,13 +255,12 @@ class Run:
         sim = self._simulator(request)
         try:
             task = load_task(request.task, request.task_options)
-            policy, steps = self.policy(task, sim)
+            policy, weights = self._policy_and_weights(task, sim)
             evaluation = evaluate_policy(
                 policy, task, sim, request, budget, self.progress, record, config
             )
-            if self.checkpoint.exists():
-                chosen_by = chosen_weights(self.load_checkpoint())["chosen_by"]
-                evaluation["weights"] = {"steps": steps, "chosen_by": chosen_by}
+            if weights is not None:
+                evaluation["weights"] = weights
             return evaluation
         finally:
             sim.close()

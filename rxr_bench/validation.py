@@ -4,10 +4,11 @@ the checkpoint a run is evaluated with.
 Every ``budget.validation_every`` PPO steps (and once before the first update) the trainer
 runs the current deterministic policy for one episode from each of the budget's
 ``validation_states`` validation states (:data:`rxr_bench.evalset.VALIDATION`: drawn as
-the evaluation set is, from trees grown with seeds of their own) and scores them with the
-``returns`` protocol. The run keeps the weights that scored the highest mean validation
-return (the earliest on a tie) and is evaluated with those, so a policy that overfits its
-own training resets late in training does not replace a better one. The validation states
+the evaluation set is, from trees grown with seeds of their own) and scores them as the
+``returns`` protocol does (mean return and drop rate, with the mean rotation). The run
+keeps the weights that scored the highest mean validation return (the earliest on a tie)
+and is evaluated with those, so a policy that overfits its own training resets late in
+training does not replace a better one. The validation states
 are never evaluation states, so the choice never looks at the evaluation set.
 """
 
