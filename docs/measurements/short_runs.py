@@ -1,0 +1,109 @@
+"""rxr (no pre-training) trained for STEPS from the small budget's rxr_tree resets (seed 0), then
+its deterministic policy scored on 32 of those resets and on the cube's evaluation set.
+
+With ``--anchor K`` the environment interprets actions as setpoint offsets from the
+episode's start setpoints instead of setpoint changes: the setpoints become ``start + K * a``
+(so a constant action error is a constant offset, not a drift that grows every step), and
+the policy and critic see ``(setpoint - start) / K`` where they saw the setpoint. The change
+is made here, around the real environment, for this experiment only; the benchmark's
+actions stay setpoint changes (docs/learning.md, "Why the policies are brittle").
+
+python docs/measurements/short_runs.py STEPS [--anchor K] [KEY=VALUE ...]   (--ppo fields)
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from common import hold, parts, summary
+
+from rxr_bench import envs
+from rxr_bench.budgets import get_budget, reset_source_sizes
+from rxr_bench.evalset import EvalSet, build_eval_set
+from rxr_bench.plugins import get_registry
+from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic
+from rxr_bench.ppo_config import ppo_config, ppo_overrides
+from rxr_bench.task import ACTION_SCALE
+from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.validation import Validator
+
+
+def anchor_actions(reach: float) -> None:
+    """Make every EpisodeBatch interpret actions as offsets of up to ``reach`` rad."""
+    batch_class = envs.EpisodeBatch
+    reset, step = batch_class.reset, batch_class.step
+    observe, critic_observe = batch_class.observe, batch_class.critic_observe
+
+    def anchored_reset(self, index, rng, states=None, goals=None):
+        reset(self, index, rng, states, goals)
+        if not hasattr(self, "start"):
+            self.start = self.readout.target.copy()
+        self.start[index] = self.readout.target[index]
+
+    def anchored_step(self, actions):
+        wanted = self.start + reach * np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+        return step(self, (wanted - self.readout.target) / ACTION_SCALE)
+
+    def with_offsets(function):
+        def wrapped(self):
+            observation = function(self)
+            if hasattr(self, "start"):
+                observation[:, 15:30] = (self.readout.target - self.start) / reach
+            return observation
+
+        return wrapped
+
+    batch_class.reset, batch_class.step = anchored_reset, anchored_step
+    batch_class.observe = with_offsets(observe)
+    batch_class.critic_observe = with_offsets(critic_observe)
+    batch_class.check_actions = lambda self, actions: np.asarray(actions, dtype=float)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("steps", type=int)
+    parser.add_argument("--anchor", type=float, default=0.0)
+    parser.add_argument("ppo", nargs="*")
+    args = parser.parse_args()
+    if args.anchor > 0:
+        anchor_actions(args.anchor)
+    overrides = ppo_overrides(args.ppo)
+    torch.manual_seed(0)
+    task, sim = parts()
+    budget = get_budget("small")
+    spec = get_registry().get("reset_source", "rxr_tree")
+    sizes = reset_source_sizes(budget)
+    options = {k: v for k, v in sizes.items() if k in spec.defaults()}
+    source = spec.load_factory()(sim, "gait", seed=0, **options)
+    batch = envs.EpisodeBatch(task, sim, 16, "down", source, 0)
+    env = RxrTorchEnv(batch, source, seed=0, schedule_steps=args.steps)
+    config = ppo_config(overrides)
+    net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
+    checkpoint = Path(tempfile.mkdtemp()) / "checkpoint.pt"
+    trainer = PPOTrainer(env, net, config, args.steps, 128, 4, 1024, 0, checkpoint)
+    started = time.time()
+    trainer.train()
+    returns = [row["mean_return"] for row in trainer.curve]
+    eighth = max(1, len(returns) // 8)
+    means = [round(float(np.nanmean(returns[i : i + eighth])), 1)
+             for i in range(0, len(returns), eighth)]  # fmt: skip
+    print(f"anchor {args.anchor} {overrides}: {time.time() - started:.0f} s; training return "
+          f"by eighths {means}")  # fmt: skip
+    states = source.states()
+    pick = np.sort(np.random.default_rng(5).choice(len(states), 32, replace=False))
+    goals = np.tile([1.0, 0.0, 0.0, 0.0], (32, 1))
+    own = Validator(task, sim, EvalSet("gait", "cube", "mujoco", states[pick], goals, "", 0))
+    evaluation = Validator(task, sim, build_eval_set(sim, task, "cube", budget))
+    policy = deterministic(net)
+    for name, score in (("own resets", own), ("evaluation set", evaluation)):
+        print(f"  {name} (return / drop / rotation): trained {summary(score(policy, 0))}, "
+              f"hold {summary(score(hold, 0))}")  # fmt: skip
+
+
+if __name__ == "__main__":
+    main()
