@@ -69,7 +69,7 @@ def main() -> None:
     parser.add_argument("steps", type=int)
     parser.add_argument("--anchor", type=float, default=0.0)
     parser.add_argument("ppo", nargs="*")
-    args = parser.parse_args()
+    args = parser.parse_intermixed_args()
     if args.anchor > 0:
         anchor_actions(args.anchor)
     overrides = ppo_overrides(args.ppo)
