@@ -1,6 +1,12 @@
 """The speed benchmarks can fail: for every ratio a benchmark asserts, slowing the hot path
 it measures on purpose drops the ratio below its floor. (The benchmarks themselves run in
-CI, in short mode, after the tests; these run each measurement once, at its smallest.)"""
+CI, in short mode, after the tests; these run each measurement once, at its smallest.)
+
+The slowdowns are several times what an idle machine needs, so that they still fail the
+floors with the machine loaded: a fixed sleep shrinks beside calls that contention has made
+slow (with two training runs beside the suite on 2 cores, a 0.02-s sleep per evaluation
+observation, 0.01 s per MuJoCo setpoint profile and a 3x update left ratios of 0.66, 0.81
+and 0.53, just above their floors)."""
 
 from __future__ import annotations
 
@@ -64,7 +70,7 @@ def test_a_slower_evaluation_fails_its_floor(monkeypatch) -> None:
 
     # observe() is evaluation's alone: the baseline steps the batch without observing.
     monkeypatch.setattr(protocols.EpisodeBatch, "observe",
-                        slowed(protocols.EpisodeBatch, "observe", 0.02))  # fmt: skip
+                        slowed(protocols.EpisodeBatch, "observe", 0.06))  # fmt: skip
     ratio, _ = test_evaluation_speed.measure(steps=10, rounds=1)
     assert ratio.best < test_evaluation_speed.FLOOR
 
@@ -86,7 +92,7 @@ def test_a_slower_environment_fails_the_ppo_bare_physics_floor(monkeypatch) -> N
 
 
 def test_a_slower_update_fails_the_plain_torch_floor(monkeypatch) -> None:
-    monkeypatch.setattr(PPOTrainer, "_update", stretched(PPOTrainer, "_update", 3.0))
+    monkeypatch.setattr(PPOTrainer, "_update", stretched(PPOTrainer, "_update", 5.0))
     ratio, _ = test_ppo_speed.measure_update(rounds=1)
     assert ratio.best < test_ppo_speed.UPDATE_FLOOR
 
@@ -95,7 +101,7 @@ def test_a_slower_mujoco_step_fails_its_floor(monkeypatch) -> None:
     from rxr_bench_plugins.simulators import mujoco_backend
 
     monkeypatch.setattr(mujoco_backend, "setpoint_profile",
-                        slowed(mujoco_backend, "setpoint_profile", 0.01))  # fmt: skip
+                        slowed(mujoco_backend, "setpoint_profile", 0.03))  # fmt: skip
     ratio, _ = test_simulator_speed.measure(rounds=2)
     assert ratio.best < test_simulator_speed.FLOOR
 
