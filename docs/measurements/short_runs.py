@@ -8,7 +8,10 @@ the policy and critic see ``(setpoint - start) / K`` where they saw the setpoint
 is made here, around the real environment, for this experiment only; the benchmark's
 actions stay setpoint changes (docs/learning.md, "Why the policies are brittle").
 
-python docs/measurements/short_runs.py STEPS [--anchor K] [KEY=VALUE ...]   (--ppo fields)
+With ``--leak L`` (below 1) actions stay setpoint changes, but every step also pulls the
+setpoints a fraction 1 - L of the way back to their start (see ``leak_setpoints``).
+
+python docs/measurements/short_runs.py STEPS [--anchor K | --leak L] [KEY=VALUE ...]  (--ppo)
 """
 
 from __future__ import annotations
@@ -64,14 +67,52 @@ def anchor_actions(reach: float) -> None:
     batch_class.check_actions = lambda self, actions: np.asarray(actions, dtype=float)
 
 
+def leak_setpoints(leak: float) -> None:
+    """Make every EpisodeBatch pull the setpoints back towards the episode's start: each step
+    ``setpoint = start + leak * (setpoint - start) + ACTION_SCALE * a`` (1 = the benchmark's
+    setpoint changes), so a constant action error settles at ``ACTION_SCALE * e / (1 - leak)``
+    instead of growing; the policy and critic see ``setpoint - start`` for the setpoint."""
+    batch_class = envs.EpisodeBatch
+    reset, step = batch_class.reset, batch_class.step
+    observe, critic_observe = batch_class.observe, batch_class.critic_observe
+
+    def leaky_reset(self, index, rng, states=None, goals=None):
+        reset(self, index, rng, states, goals)
+        if not hasattr(self, "start"):
+            self.start = self.readout.target.copy()
+        self.start[index] = self.readout.target[index]
+
+    def leaky_step(self, actions):
+        actions = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+        pulled = self.start + leak * (self.readout.target - self.start)
+        return step(self, (pulled - self.readout.target) / ACTION_SCALE + actions)
+
+    def with_offsets(function):
+        def wrapped(self):
+            observation = function(self)
+            if hasattr(self, "start"):
+                observation[:, 15:30] = self.readout.target - self.start
+            return observation
+
+        return wrapped
+
+    batch_class.reset, batch_class.step = leaky_reset, leaky_step
+    batch_class.observe = with_offsets(observe)
+    batch_class.critic_observe = with_offsets(critic_observe)
+    batch_class.check_actions = lambda self, actions: np.asarray(actions, dtype=float)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("steps", type=int)
     parser.add_argument("--anchor", type=float, default=0.0)
+    parser.add_argument("--leak", type=float, default=1.0)
     parser.add_argument("ppo", nargs="*")
     args = parser.parse_intermixed_args()
     if args.anchor > 0:
         anchor_actions(args.anchor)
+    elif args.leak < 1:
+        leak_setpoints(args.leak)
     overrides = ppo_overrides(args.ppo)
     torch.manual_seed(0)
     task, sim = parts()
@@ -92,8 +133,8 @@ def main() -> None:
     eighth = max(1, len(returns) // 8)
     means = [round(float(np.nanmean(returns[i : i + eighth])), 1)
              for i in range(0, len(returns), eighth)]  # fmt: skip
-    print(f"anchor {args.anchor} {overrides}: {time.time() - started:.0f} s; training return "
-          f"by eighths {means}")  # fmt: skip
+    print(f"anchor {args.anchor} leak {args.leak} {overrides}: {time.time() - started:.0f} s; "
+          f"training return by eighths {means}")  # fmt: skip
     states = source.states()
     pick = np.sort(np.random.default_rng(5).choice(len(states), 32, replace=False))
     goals = np.tile([1.0, 0.0, 0.0, 0.0], (32, 1))
