@@ -36,70 +36,61 @@ from rxr_bench.torch_env import RxrTorchEnv
 from rxr_bench.validation import Validator
 
 
-def anchor_actions(reach: float) -> None:
-    """Make every EpisodeBatch interpret actions as offsets of up to ``reach`` rad."""
+def start_relative(step_action, scale: float) -> None:
+    """Patch every EpisodeBatch: it keeps each episode's start setpoints, turns the policy's
+    actions (clipped to the action space) into the setpoint changes the benchmark's step
+    takes with ``step_action(batch, actions)``, and shows the policy and the critic
+    ``(setpoint - start) / scale`` where they saw the setpoint."""
     batch_class = envs.EpisodeBatch
     reset, step = batch_class.reset, batch_class.step
     observe, critic_observe = batch_class.observe, batch_class.critic_observe
 
-    def anchored_reset(self, index, rng, states=None, goals=None):
+    def patched_reset(self, index, rng, states=None, goals=None):
         reset(self, index, rng, states, goals)
         if not hasattr(self, "start"):
             self.start = self.readout.target.copy()
         self.start[index] = self.readout.target[index]
 
-    def anchored_step(self, actions):
-        wanted = self.start + reach * np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
-        return step(self, (wanted - self.readout.target) / ACTION_SCALE)
+    def patched_step(self, actions):
+        actions = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
+        return step(self, step_action(self, actions))
 
     def with_offsets(function):
         def wrapped(self):
             observation = function(self)
             if hasattr(self, "start"):
-                observation[:, 15:30] = (self.readout.target - self.start) / reach
+                observation[:, 15:30] = (self.readout.target - self.start) / scale
             return observation
 
         return wrapped
 
-    batch_class.reset, batch_class.step = anchored_reset, anchored_step
+    batch_class.reset, batch_class.step = patched_reset, patched_step
     batch_class.observe = with_offsets(observe)
     batch_class.critic_observe = with_offsets(critic_observe)
     batch_class.check_actions = lambda self, actions: np.asarray(actions, dtype=float)
+
+
+def anchor_actions(reach: float) -> None:
+    """Actions as offsets of up to ``reach`` rad from the start setpoints."""
+
+    def step_action(batch, actions):
+        wanted = batch.start + reach * actions
+        return (wanted - batch.readout.target) / ACTION_SCALE
+
+    start_relative(step_action, reach)
 
 
 def leak_setpoints(leak: float) -> None:
-    """Make every EpisodeBatch pull the setpoints back towards the episode's start: each step
-    ``setpoint = start + leak * (setpoint - start) + ACTION_SCALE * a`` (1 = the benchmark's
-    setpoint changes), so a constant action error settles at ``ACTION_SCALE * e / (1 - leak)``
-    instead of growing; the policy and critic see ``setpoint - start`` for the setpoint."""
-    batch_class = envs.EpisodeBatch
-    reset, step = batch_class.reset, batch_class.step
-    observe, critic_observe = batch_class.observe, batch_class.critic_observe
+    """Setpoint changes that also pull the setpoints back towards the episode's start: each
+    step ``setpoint = start + leak * (setpoint - start) + ACTION_SCALE * a`` (1 = the
+    benchmark's setpoint changes), so a constant action error settles at ``ACTION_SCALE * e
+    / (1 - leak)`` instead of growing; the policy and critic see ``setpoint - start``."""
 
-    def leaky_reset(self, index, rng, states=None, goals=None):
-        reset(self, index, rng, states, goals)
-        if not hasattr(self, "start"):
-            self.start = self.readout.target.copy()
-        self.start[index] = self.readout.target[index]
+    def step_action(batch, actions):
+        pulled = batch.start + leak * (batch.readout.target - batch.start)
+        return (pulled - batch.readout.target) / ACTION_SCALE + actions
 
-    def leaky_step(self, actions):
-        actions = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
-        pulled = self.start + leak * (self.readout.target - self.start)
-        return step(self, (pulled - self.readout.target) / ACTION_SCALE + actions)
-
-    def with_offsets(function):
-        def wrapped(self):
-            observation = function(self)
-            if hasattr(self, "start"):
-                observation[:, 15:30] = self.readout.target - self.start
-            return observation
-
-        return wrapped
-
-    batch_class.reset, batch_class.step = leaky_reset, leaky_step
-    batch_class.observe = with_offsets(observe)
-    batch_class.critic_observe = with_offsets(critic_observe)
-    batch_class.check_actions = lambda self, actions: np.asarray(actions, dtype=float)
+    start_relative(step_action, 1.0)
 
 
 def main() -> None:
