@@ -372,9 +372,13 @@ def test_a_trial_reads_one_period_after_its_goals_and_reports_bus_time(
     assert all(e["ids"] == IDS for e in goals + reads)
     trial_goals = [e["time"] for e in goals][-9:-1]  # the 8 steps (the last: holding at stop)
     assert np.all(np.diff(trial_goals) > 0.08) and np.all(np.diff(trial_goals) < 0.2)
-    for sent in trial_goals:  # the observation of each step is read a period after its goals
+    # the observation of each step is read at the next period's start, not right after its
+    # goals (a read then would see servos that have not moved yet); the lower bound leaves
+    # room for goals written late in their period on a loaded machine (measured: 0.068 s
+    # with three CPU-bound jobs beside the suite on 2 cores)
+    for sent in trial_goals:
         after = min(e["time"] for e in reads if e["time"] > sent)
-        assert 0.07 < after - sent < 0.15
+        assert 0.04 < after - sent < 0.15
     assert np.array_equal(seen[0][0, 30:], [0, 1, 0, 1, 0])  # touch thresholded at 1 N
     # the setpoints moved no faster than the velocity limit: 0.5 x 0.15 rad asked, 0.06 given
     assert np.allclose(np.diff([s[0, 15:30] for s in seen], axis=0)[1:], 0.06, atol=1e-6)
