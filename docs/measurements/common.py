@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from rxr_bench.budgets import get_budget, reset_source_sizes
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import load_task
 from rxr_bench.plugins import get_registry
@@ -22,6 +23,15 @@ def parts(obj: str = "cube"):
     torch.set_num_threads(1)
     sim = build_simulator(get_registry(), "mujoco", obj, options={"nthread": 1})
     return load_task("gait"), sim
+
+
+def training_source(sim):
+    """The main job's rxr_tree reset source (small budget, seed 0) on ``sim``: its training
+    resets, from the shared cache."""
+    spec = get_registry().get("reset_source", "rxr_tree")
+    sizes = reset_source_sizes(get_budget("small"))
+    options = {k: v for k, v in sizes.items() if k in spec.defaults()}
+    return spec.load_factory()(sim, "gait", seed=0, **options)
 
 
 def hold(observations: np.ndarray) -> np.ndarray:

@@ -19,22 +19,18 @@ python docs/measurements/fragility.py
 from __future__ import annotations
 
 import numpy as np
-from common import parts
+from common import parts, training_source
 
-from rxr_bench.budgets import get_budget, reset_source_sizes
+from rxr_bench.budgets import get_budget
 from rxr_bench.envs import EpisodeBatch
 from rxr_bench.evalset import build_eval_set
-from rxr_bench.plugins import get_registry
 from rxr_bench.task import ACTION_SCALE
 
 STEPS = 100
 task, sim = parts()
 budget = get_budget("small")
 evaluation = build_eval_set(sim, task, "cube", budget).states
-spec = get_registry().get("reset_source", "rxr_tree")
-sizes = reset_source_sizes(budget)
-options = {k: v for k, v in sizes.items() if k in spec.defaults()}
-resets = spec.load_factory()(sim, "gait", seed=0, **options).states()
+resets = training_source(sim).states()
 training = resets[np.sort(np.random.default_rng(1).choice(len(resets), 32, replace=False))]
 
 

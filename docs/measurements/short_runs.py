@@ -23,12 +23,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from common import hold, parts, summary
+from common import hold, parts, summary, training_source
 
 from rxr_bench import envs
-from rxr_bench.budgets import get_budget, reset_source_sizes
+from rxr_bench.budgets import get_budget
 from rxr_bench.evalset import EvalSet, build_eval_set
-from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic
 from rxr_bench.ppo_config import ppo_config, ppo_overrides
 from rxr_bench.task import ACTION_SCALE
@@ -108,10 +107,7 @@ def main() -> None:
     torch.manual_seed(0)
     task, sim = parts()
     budget = get_budget("small")
-    spec = get_registry().get("reset_source", "rxr_tree")
-    sizes = reset_source_sizes(budget)
-    options = {k: v for k, v in sizes.items() if k in spec.defaults()}
-    source = spec.load_factory()(sim, "gait", seed=0, **options)
+    source = training_source(sim)
     batch = envs.EpisodeBatch(task, sim, 16, "down", source, 0)
     env = RxrTorchEnv(batch, source, seed=0, schedule_steps=args.steps)
     config = ppo_config(overrides)
