@@ -15,15 +15,8 @@ RUNS=leaderboards/runs/gait-mini-sweep
 "$BIN" sweep --methods rxr_ipt,rxr,sgs,fi --tasks gait --objects cube,U --seeds 0-2 \
   --budget mini --workers 2 --threads 1 --out "$RUNS"
 
-# Every run on the hardware targets sim (no limits) and sim2real (the paper's limits): the
-# revolutions protocol, stored in RUN/targets/; two at a time, skipping finished ones.
-for run in "$RUNS"/*/; do
-  for target in sim sim2real; do
-    if ! grep -qs '"complete": true' "$run/targets/$target-revolutions.json"; then
-      printf '%s\0%s\0' "$run" "$target"
-    fi
-  done
-done | xargs -0 -n 2 -P 2 sh -c '"$0" evaluate "$1" --target "$2" > /dev/null' "$BIN"
+# Every run on the hardware targets sim (no limits) and sim2real (the paper's limits).
+bash leaderboards/evaluate-targets.sh "$RUNS" sim sim2real
 
 "$BIN" leaderboard "$RUNS" --methods rxr_ipt,rxr,sgs,fi --out leaderboards/gait-mini.md
 "$BIN" leaderboard "$RUNS" --methods rxr_ipt,rxr,sgs,fi --format json \

@@ -12,18 +12,12 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=.venv/bin/rxr-bench
 RUNS=${RUNS:-leaderboards/runs/gait-small-sweep}
-METHODS=rxr_ipt,rxr,sgs,fi,hold,random
 
-"$BIN" sweep --methods "$METHODS" --tasks gait --objects cube,U --seeds 0-2 \
+"$BIN" sweep --methods rxr_ipt,rxr,sgs,fi,hold,random --tasks gait --objects cube,U --seeds 0-2 \
   --budget small --workers 2 --threads 1 --out "$RUNS" --no-progress
 
-for run in "$RUNS"/*/; do
-  for target in sim sim2real; do
-    if ! grep -qs '"complete": true' "$run/targets/$target-revolutions.json"; then
-      printf '%s\0%s\0' "$run" "$target"
-    fi
-  done
-done | xargs -0 -n 2 -P 2 sh -c '"$0" evaluate "$1" --target "$2" > /dev/null' "$BIN"
+bash leaderboards/evaluate-targets.sh "$RUNS" sim sim2real
 
-"$BIN" leaderboard "$RUNS" --methods "$METHODS" --out leaderboards/gait-small.md
-"$BIN" leaderboard "$RUNS" --methods "$METHODS" --format json --out leaderboards/gait-small.json
+"$BIN" leaderboard "$RUNS" --methods rxr_ipt,rxr,sgs,fi,hold,random --out leaderboards/gait-small.md
+"$BIN" leaderboard "$RUNS" --methods rxr_ipt,rxr,sgs,fi,hold,random --format json \
+  --out leaderboards/gait-small.json

@@ -14,26 +14,32 @@ ROOT = Path(__file__).resolve().parent.parent
 MANIFEST = json.loads((ROOT / "leaderboards" / "tables.json").read_text())
 
 
+def _words(script: Path) -> str:
+    """A shell script's text with its line continuations joined and its spacing single."""
+    return " ".join(script.read_text().replace("\\\n", " ").split())
+
+
 def test_the_manifest_lists_tables_and_the_script_makes_them() -> None:
-    """Each table names the sweep that made its runs and the command that makes it; the
-    reproduction script runs exactly those."""
+    """Each table names the sweep that made its runs, the command that makes it and the
+    script that reproduces it; the script runs exactly those."""
     assert MANIFEST
-    script = " ".join((ROOT / "leaderboards" / "gait-mini.sh").read_text().replace("\\\n", " ")
-                      .split())  # fmt: skip
+    targets_script = _words(ROOT / "leaderboards" / "evaluate-targets.sh")
+    assert 'evaluate "$1" --target "$2"' in targets_script
     for entry in MANIFEST:
         assert (ROOT / entry["file"]).is_file(), entry["file"]
+        script = _words(ROOT / entry["script"])
         assert entry["command"][-2:] == ["--out", entry["file"]]
         runs = entry["command"][1]
         assert entry["sweep"][-2:] == ["--out", runs] and (ROOT / runs).is_dir()
         assert " ".join(["sweep", *entry["sweep"][1:-2], "--out", '"$RUNS"']) in script
         assert " ".join(["leaderboard", '"$RUNS"', *entry["command"][2:]]) in script
-        assert f"RUNS={runs}" in script
+        assert f"RUNS={runs}" in script or f"RUNS=${{RUNS:-{runs}}}" in script
         summary = json.loads((ROOT / runs / "sweep.json").read_text())
         assert summary["cells"] == len(summary["finished"])
         assert {c["status"] for c in summary["finished"]} == {"complete"}
         # every run evaluated on each listed hardware target, by the script's loop
-        assert f"for target in {' '.join(entry['targets'])}; do" in script
-        assert 'evaluate "$1" --target "$2"' in script
+        call = " ".join(["bash leaderboards/evaluate-targets.sh", '"$RUNS"', *entry["targets"]])
+        assert call in script
         for cell in summary["finished"]:
             for target in entry["targets"]:
                 stored = Path(cell["directory"]).name, f"{target}-revolutions.json"

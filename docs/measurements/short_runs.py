@@ -11,7 +11,15 @@ actions stay setpoint changes (docs/learning.md, "Why the policies are brittle")
 With ``--leak L`` (below 1) actions stay setpoint changes, but every step also pulls the
 setpoints a fraction 1 - L of the way back to their start (see ``leak_setpoints``).
 
-python docs/measurements/short_runs.py STEPS [--anchor K | --leak L] [KEY=VALUE ...]  (--ppo)
+With ``--relative`` actions stay the benchmark's setpoint changes and only what the policy
+and the critic see changes: ``q - start`` and ``setpoint - start`` where they saw ``q`` and the
+setpoint, so every episode begins from the same joint inputs, whatever its grasp. With
+``--pose W`` training's reward (never an evaluation's) is less ``W`` times the mean squared
+distance of the setpoints from their start (HORA's hand-pose penalty, about the start grasp
+instead of one canonical pose).
+
+python docs/measurements/short_runs.py STEPS [--anchor K | --leak L | --relative] [--pose W]
+    [KEY=VALUE ...]  (--ppo)
 """
 
 from __future__ import annotations
@@ -34,12 +42,19 @@ from rxr_bench.task import ACTION_SCALE
 from rxr_bench.torch_env import RxrTorchEnv
 from rxr_bench.validation import Validator
 
+TRAINING = {"pose": 0.0}
+"""The training-only pose penalty's weight; main() sets it to 0 before scoring."""
 
-def start_relative(step_action, scale: float) -> None:
+
+def start_relative(
+    step_action, scale: float, joints_too: bool = False, offsets: bool = True
+) -> None:
     """Patch every EpisodeBatch: it keeps each episode's start setpoints, turns the policy's
     actions (clipped to the action space) into the setpoint changes the benchmark's step
     takes with ``step_action(batch, actions)``, and shows the policy and the critic
-    ``(setpoint - start) / scale`` where they saw the setpoint."""
+    ``(setpoint - start) / scale`` where they saw the setpoint (and, with ``joints_too``,
+    ``q - start`` where they saw ``q``; with ``offsets`` false they see what they did). A
+    pose penalty (``TRAINING``) comes off the reward of every step while it is set."""
     batch_class = envs.EpisodeBatch
     reset, step = batch_class.reset, batch_class.step
     observe, critic_observe = batch_class.observe, batch_class.critic_observe
@@ -52,13 +67,19 @@ def start_relative(step_action, scale: float) -> None:
 
     def patched_step(self, actions):
         actions = np.clip(np.asarray(actions, dtype=float), -1.0, 1.0)
-        return step(self, step_action(self, actions))
+        rewards, info = step(self, step_action(self, actions))  # no reset within a step
+        if TRAINING["pose"]:
+            offset = ((self.readout.target - self.start) ** 2).mean(-1)
+            rewards = rewards - TRAINING["pose"] * offset
+        return rewards, info
 
     def with_offsets(function):
         def wrapped(self):
             observation = function(self)
-            if hasattr(self, "start"):
+            if offsets and hasattr(self, "start"):
                 observation[:, 15:30] = (self.readout.target - self.start) / scale
+                if joints_too:
+                    observation[:, :15] = (self.readout.q - self.start) / scale
             return observation
 
         return wrapped
@@ -97,12 +118,17 @@ def main() -> None:
     parser.add_argument("steps", type=int)
     parser.add_argument("--anchor", type=float, default=0.0)
     parser.add_argument("--leak", type=float, default=1.0)
+    parser.add_argument("--relative", action="store_true")
+    parser.add_argument("--pose", type=float, default=0.0)
     parser.add_argument("ppo", nargs="*")
     args = parser.parse_intermixed_args()
     if args.anchor > 0:
         anchor_actions(args.anchor)
     elif args.leak < 1:
         leak_setpoints(args.leak)
+    elif args.relative or args.pose:
+        start_relative(lambda batch, actions: actions, 1.0, args.relative, args.relative)
+    TRAINING["pose"] = args.pose
     overrides = ppo_overrides(args.ppo)
     torch.manual_seed(0)
     task, sim = parts()
@@ -120,7 +146,9 @@ def main() -> None:
     eighth = max(1, len(returns) // 8)
     means = [round(float(np.nanmean(returns[i : i + eighth])), 1)
              for i in range(0, len(returns), eighth)]  # fmt: skip
-    print(f"anchor {args.anchor} leak {args.leak} {overrides}: {time.time() - started:.0f} s; "
+    TRAINING["pose"] = 0.0
+    print(f"anchor {args.anchor} leak {args.leak} relative {args.relative} pose {args.pose} "
+          f"{overrides}: {time.time() - started:.0f} s; "
           f"training return by eighths {means}")  # fmt: skip
     states = source.states()
     pick = np.sort(np.random.default_rng(5).choice(len(states), 32, replace=False))
