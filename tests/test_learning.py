@@ -47,16 +47,29 @@ def shared_cache(cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     return cache
 
 
-def _run(method: str, out: Path, simulator: str = "mujoco") -> tuple[Run, dict]:
+PYBULLET_SMOKE = [
+    "reset_nodes=8", "train_steps=1024", "critic_steps=512", "eval_episodes=4",
+    "eval_tree_count=1", "eval_tree_nodes=30", "trial_seconds=3",
+]  # fmt: skip
+"""The smoke budget made smaller for the PyBullet run, whose physics is ~25x slower than
+MuJoCo's here: every stage still runs (tree, whole-episode checks, evaluation tree, IPT,
+PPO, evaluation, revolutions), on fewer states and steps. With the smoke budget itself the
+test took 230 s on an idle CI run, most of it the whole-episode checks of the two
+evaluation trees' states (129 s of a 280-s profiled run) and the reset tree's (~45 s)."""
+
+
+def _run(method: str, out: Path, simulator: str = "mujoco", budget=None) -> tuple[Run, dict]:
     request = RunRequest(method=method, task="gait", object="cube", simulator=simulator)
     resolved = resolve_run(get_registry(), request)
-    run = Run.create(resolved, get_budget("smoke"), out, progress=False, log=False)
+    budget = get_budget("smoke") if budget is None else budget
+    run = Run.create(resolved, budget, out, progress=False, log=False)
     return run, run.execute()
 
 
-def _check_run_dir(directory: Path, budget_steps: int) -> list[dict]:
+def _check_run_dir(directory: Path, budget_steps: int, budget=None) -> list[dict]:
+    budget = get_budget("smoke") if budget is None else budget
     config = json.loads((directory / "config.json").read_text())
-    assert config["budget"]["name"] == "smoke" and config["suite_version"]
+    assert config["budget"]["name"] == budget.name and config["suite_version"]
     assert config["git_commit"]
     assert json.loads((directory / "status.json").read_text())["status"] == "complete"
     rows = list(csv.DictReader((directory / "curve.csv").open()))
@@ -66,9 +79,9 @@ def _check_run_dir(directory: Path, budget_steps: int) -> list[dict]:
     state = torch.load(directory / "checkpoint.pt", weights_only=True)
     assert state["steps"] == int(steps[-1])
     evaluation = json.loads((directory / "evaluation.json").read_text())
-    assert evaluation["eval_set"]["episodes"] == get_budget("smoke").eval_episodes
+    assert evaluation["eval_set"]["episodes"] == budget.eval_episodes
     returns = evaluation["protocols"]["returns"]
-    assert returns["episodes"] == get_budget("smoke").eval_episodes
+    assert returns["episodes"] == budget.eval_episodes
     assert np.isfinite(returns["metrics"]["mean_return"])
     return rows
 
@@ -151,9 +164,10 @@ def test_validation_chooses_the_weights_a_run_is_evaluated_with(
 
 
 def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(shared_cache: Path, tmp_path: Path) -> None:
-    run, summary = _run("rxr_ipt", tmp_path / "pybullet", simulator="pybullet")
+    budget = override(get_budget("smoke"), PYBULLET_SMOKE)
+    run, summary = _run("rxr_ipt", tmp_path / "pybullet", simulator="pybullet", budget=budget)
     assert summary["simulator"] == "pybullet"
-    _check_run_dir(run.directory, get_budget("smoke").train_steps)
+    _check_run_dir(run.directory, budget.train_steps, budget)
 
 
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
