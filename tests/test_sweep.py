@@ -35,6 +35,12 @@ def _sweep(out: Path, *extra: str, methods: str = "fi,er", objects: str = "cube,
             *extra]  # fmt: skip
 
 
+SMALLER = ("--set", "train_steps=1024", "--set", "eval_episodes=4", "--set", "trial_seconds=3")
+"""The grid's budget: smoke with fewer training steps, evaluation episodes and trial seconds
+(its runs' directories end in smoke+custom); what the grid test checks is the sweep, not
+the runs."""
+
+
 def _tables(path: Path, capsys: pytest.CaptureFixture[str]) -> list[dict]:
     capsys.readouterr()
     assert main(["leaderboard", str(path), "--format", "json"]) == 0
@@ -50,12 +56,12 @@ def test_a_grid_on_both_engines_gives_the_same_leaderboard(
     tmp_path: Path, env, capsys: pytest.CaptureFixture[str]
 ) -> None:
     pytest.importorskip("ray")
-    assert main(_sweep(tmp_path / "local", "--workers", "2")) == 0
+    assert main(_sweep(tmp_path / "local", "--workers", "2", *SMALLER)) == 0
     local = json.loads((tmp_path / "local" / "sweep.json").read_text())
     assert [c["status"] for c in local["finished"]] == ["complete"] * 8
     # Ray (a real local instance) on part of the grid, kept short for CI: its cells must
     # match the local ones exactly.
-    assert main(_sweep(tmp_path / "ray", "--engine", "ray", "--workers", "2",
+    assert main(_sweep(tmp_path / "ray", "--engine", "ray", "--workers", "2", *SMALLER,
                        methods="fi", objects="cube")) == 0  # fmt: skip
     ray_tables = _tables(tmp_path / "ray", capsys)
     local_tables = _tables(tmp_path / "local", capsys)
