@@ -19,7 +19,7 @@ distance of the setpoints from their start (HORA's hand-pose penalty, about the 
 instead of one canonical pose).
 
 python docs/measurements/short_runs.py STEPS [--anchor K | --leak L | --relative] [--pose W]
-    [KEY=VALUE ...]  (--ppo)
+    [--seed S] [KEY=VALUE ...]  (--ppo)
 """
 
 from __future__ import annotations
@@ -120,6 +120,7 @@ def main() -> None:
     parser.add_argument("--leak", type=float, default=1.0)
     parser.add_argument("--relative", action="store_true")
     parser.add_argument("--pose", type=float, default=0.0)
+    parser.add_argument("--seed", type=int, default=0, help="training seed (resets stay seed 0's)")
     parser.add_argument("ppo", nargs="*")
     args = parser.parse_intermixed_args()
     if args.anchor > 0:
@@ -130,16 +131,16 @@ def main() -> None:
         start_relative(lambda batch, actions: actions, 1.0, args.relative, args.relative)
     TRAINING["pose"] = args.pose
     overrides = ppo_overrides(args.ppo)
-    torch.manual_seed(0)
+    torch.manual_seed(args.seed)
     task, sim = parts()
     budget = get_budget("small")
     source = training_source(sim)
-    batch = envs.EpisodeBatch(task, sim, 16, "down", source, 0)
-    env = RxrTorchEnv(batch, source, seed=0, schedule_steps=args.steps)
+    batch = envs.EpisodeBatch(task, sim, 16, "down", source, args.seed)
+    env = RxrTorchEnv(batch, source, seed=args.seed, schedule_steps=args.steps)
     config = ppo_config(overrides)
     net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
     checkpoint = Path(tempfile.mkdtemp()) / "checkpoint.pt"
-    trainer = PPOTrainer(env, net, config, args.steps, 128, 4, 1024, 0, checkpoint)
+    trainer = PPOTrainer(env, net, config, args.steps, 128, 4, 1024, args.seed, checkpoint)
     started = time.time()
     trainer.train()
     returns = [row["mean_return"] for row in trainer.curve]
@@ -147,7 +148,8 @@ def main() -> None:
     means = [round(float(np.nanmean(returns[i : i + eighth])), 1)
              for i in range(0, len(returns), eighth)]  # fmt: skip
     TRAINING["pose"] = 0.0
-    print(f"anchor {args.anchor} leak {args.leak} relative {args.relative} pose {args.pose} "
+    print(f"seed {args.seed} anchor {args.anchor} leak {args.leak} relative {args.relative} "
+          f"pose {args.pose} "
           f"{overrides}: {time.time() - started:.0f} s; "
           f"training return by eighths {means}")  # fmt: skip
     states = source.states()
