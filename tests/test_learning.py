@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 import torch
 
-from rxr_bench.budgets import get_budget, override
+from rxr_bench.budgets import Budget, get_budget, override
 from rxr_bench.envs import EpisodeBatch, build_parts
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
@@ -58,7 +58,9 @@ test took 230 s on an idle CI run, most of it the whole-episode checks of the tw
 evaluation trees' states (129 s of a 280-s profiled run) and the reset tree's (~45 s)."""
 
 
-def _run(method: str, out: Path, simulator: str = "mujoco", budget=None) -> tuple[Run, dict]:
+def _run(
+    method: str, out: Path, simulator: str = "mujoco", budget: Budget | None = None
+) -> tuple[Run, dict]:
     request = RunRequest(method=method, task="gait", object="cube", simulator=simulator)
     resolved = resolve_run(get_registry(), request)
     budget = get_budget("smoke") if budget is None else budget
@@ -66,14 +68,14 @@ def _run(method: str, out: Path, simulator: str = "mujoco", budget=None) -> tupl
     return run, run.execute()
 
 
-def _check_run_dir(directory: Path, budget_steps: int, budget=None) -> list[dict]:
+def _check_run_dir(directory: Path, budget: Budget | None = None) -> list[dict]:
     budget = get_budget("smoke") if budget is None else budget
     config = json.loads((directory / "config.json").read_text())
     assert config["budget"]["name"] == budget.name and config["suite_version"]
     assert config["git_commit"]
     assert json.loads((directory / "status.json").read_text())["status"] == "complete"
     rows = list(csv.DictReader((directory / "curve.csv").open()))
-    assert rows and float(rows[-1]["steps"]) >= budget_steps
+    assert rows and float(rows[-1]["steps"]) >= budget.train_steps
     steps = [float(r["steps"]) for r in rows]
     assert steps == sorted(set(steps))  # no duplicated rows
     state = torch.load(directory / "checkpoint.pt", weights_only=True)
@@ -92,7 +94,7 @@ def test_every_method_completes_the_smoke_budget_on_mujoco(
 ) -> None:
     run, summary = _run(method, smoke_runs / method)
     assert summary["train_steps_done"] >= get_budget("smoke").train_steps
-    _check_run_dir(run.directory, get_budget("smoke").train_steps)
+    _check_run_dir(run.directory)
     uses_tree = method in ("rxr", "rxr_ipt")
     assert (run.directory / "tree.json").exists() == uses_tree
     if method.endswith("ipt"):
@@ -167,7 +169,7 @@ def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(shared_cache: Path, tmp_
     budget = override(get_budget("smoke"), PYBULLET_SMOKE)
     run, summary = _run("rxr_ipt", tmp_path / "pybullet", simulator="pybullet", budget=budget)
     assert summary["simulator"] == "pybullet"
-    _check_run_dir(run.directory, budget.train_steps, budget)
+    _check_run_dir(run.directory, budget)
 
 
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
