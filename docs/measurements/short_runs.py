@@ -16,15 +16,20 @@ and the critic see changes: ``q - start`` and ``setpoint - start`` where they sa
 setpoint, so every episode begins from the same joint inputs, whatever its grasp. With
 ``--pose W`` training's reward (never an evaluation's) is less ``W`` times the mean squared
 distance of the setpoints from their start (HORA's hand-pose penalty, about the start grasp
-instead of one canonical pose).
+instead of one canonical pose). With ``--cap P`` training's reward (never an evaluation's) caps
+the gait task's per-step penalties at ``P`` instead of its ``PENALTY_CAP`` (0.2, the alive
+bonus), and a drop forfeits ``P`` per remaining step, as the task's drop rule does with its
+cap: a step that pushes the object into the palm and links (many non-fingertip contacts,
+drift beyond 1 cm) then costs ``P - 0.2`` net where it cost nothing.
 
 python docs/measurements/short_runs.py STEPS [--anchor K | --leak L | --relative] [--pose W]
-    [--seed S] [KEY=VALUE ...]  (--ppo)
+    [--cap P] [--seed S] [KEY=VALUE ...]  (--ppo)
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -120,6 +125,7 @@ def main() -> None:
     parser.add_argument("--leak", type=float, default=1.0)
     parser.add_argument("--relative", action="store_true")
     parser.add_argument("--pose", type=float, default=0.0)
+    parser.add_argument("--cap", type=float, default=0.0)
     parser.add_argument("--seed", type=int, default=0, help="training seed (resets stay seed 0's)")
     parser.add_argument("ppo", nargs="*")
     args = parser.parse_intermixed_args()
@@ -133,6 +139,10 @@ def main() -> None:
     overrides = ppo_overrides(args.ppo)
     torch.manual_seed(args.seed)
     task, sim = parts()
+    gait = sys.modules[type(task).__module__]
+    cap = gait.PENALTY_CAP
+    if args.cap:
+        gait.PENALTY_CAP = args.cap
     budget = get_budget("small")
     source = training_source(sim)
     batch = envs.EpisodeBatch(task, sim, 16, "down", source, args.seed)
@@ -148,8 +158,9 @@ def main() -> None:
     means = [round(float(np.nanmean(returns[i : i + eighth])), 1)
              for i in range(0, len(returns), eighth)]  # fmt: skip
     TRAINING["pose"] = 0.0
+    gait.PENALTY_CAP = cap
     print(f"seed {args.seed} anchor {args.anchor} leak {args.leak} relative {args.relative} "
-          f"pose {args.pose} "
+          f"pose {args.pose} cap {args.cap or cap} "
           f"{overrides}: {time.time() - started:.0f} s; "
           f"training return by eighths {means}")  # fmt: skip
     states = source.states()
