@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
-# Makes the gait-small table (not shipped yet: its sweep is under way): gait on cube and U,
-# methods rxr_ipt, rxr, sgs, fi and the references hold and random, seeds 0-2, budget small,
-# MuJoCo, as one sweep (two runs at a time, one simulator thread each) on a 2-core machine,
-# then every run on the sim and sim2real hardware targets; about five hours. Interrupt it
+# Reproduces leaderboards/gait-small.md and gait-small.json: gait on cube and U, methods
+# rxr_ipt, rxr, sgs, fi and the references hold and random, seeds 0-2, budget small (the main
+# job's), MuJoCo, as one sweep (two runs at a time, one simulator thread each) on a 2-core
+# machine, then every run on the sim and sim2real hardware targets: three to four hours (the
+# 24 training runs took 8-13 min each when not interrupted, two at a time, plus the trees;
+# the 72 target evaluations 9 min). Interrupt it
 # at any time and run it again: complete runs are kept, interrupted ones resume from their
 # last checkpoint. RUNS may name another folder (e.g. one outside the work tree).
 #

@@ -24,6 +24,9 @@ MATCHED_FIELDS = (
     "task_version",
 )
 
+RELATIVE_SLACK = 1e-9
+"""How far outside an interval (relative to its bounds) a cell still counts as inside it."""
+
 
 @dataclass
 class CellChange:
@@ -53,9 +56,12 @@ def _verdict(baseline: dict[str, Any], current: float, lower_is_better: bool) ->
         low = high = baseline["iqm"]
     if lower_is_better:
         current, low, high = -current, -high, -low
-    if current < low:
+    # Rounding slack: an IQM of equal seed scores can differ from them (and so from its own
+    # interval) in the last bit, and a table's own runs must never regress against it.
+    slack = RELATIVE_SLACK * max(abs(low), abs(high))
+    if current < low - slack:
         return "regression"
-    if current > high:
+    if current > high + slack:
         return "improvement"
     return "unchanged"
 

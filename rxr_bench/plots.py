@@ -134,9 +134,13 @@ def learning_curves(
     """Draw :func:`curve_lines`, one figure per task, simulator and budget."""
     figures = curve_lines(paths, categories, method_order, metric)
     plt = _pyplot()
+    from matplotlib.ticker import EngFormatter
+
     written = []
     for (task, simulator, budget), panels in figures.items():
-        fig, axes = plt.subplots(1, len(panels), figsize=(4.2 * len(panels), 3.4), squeeze=False)
+        fig, axes = plt.subplots(
+            1, len(panels), figsize=(4.2 * len(panels), 3.6), squeeze=False, layout="constrained"
+        )
         for ax, (category, lines) in zip(axes[0], panels.items(), strict=True):
             for line in lines:
                 (drawn,) = ax.plot(line.grid, line.mean, label=f"{line.method} (n={line.n})")
@@ -144,6 +148,7 @@ def learning_curves(
                                 alpha=0.2, lw=0)  # fmt: skip
             ax.set_title(f"{category} objects")
             ax.set_xlabel("environment steps")
+            ax.xaxis.set_major_formatter(EngFormatter(sep=""))  # 250k, not 250000
             ax.set_ylabel(metric.replace("_", " "))
             ax.grid(alpha=0.3)
             ax.legend(fontsize=8)

@@ -36,7 +36,13 @@ def test_the_manifest_lists_tables_and_the_script_makes_them() -> None:
         assert f"RUNS={runs}" in script or f"RUNS=${{RUNS:-{runs}}}" in script
         summary = json.loads((ROOT / runs / "sweep.json").read_text())
         assert summary["cells"] == len(summary["finished"])
-        assert {c["status"] for c in summary["finished"]} == {"complete"}
+        # "skipped": complete before the sweep's last invocation (the scripts may be rerun)
+        assert {c["status"] for c in summary["finished"]} <= {"complete", "skipped"}
+        for cell in summary["finished"]:
+            status = json.loads(
+                (ROOT / runs / Path(cell["directory"]).name / "status.json").read_text()
+            )
+            assert status["status"] == "complete", cell["directory"]
         # every run evaluated on each listed hardware target, by the script's loop
         call = " ".join(["bash leaderboards/evaluate-targets.sh", '"$RUNS"', *entry["targets"]])
         assert call in script
@@ -55,3 +61,20 @@ def test_a_shipped_table_is_regenerated_bit_for_bit(
     out = tmp_path / Path(entry["file"]).name
     assert main([*entry["command"][:-1], str(out)]) == 0
     assert out.read_bytes() == (ROOT / entry["file"]).read_bytes()
+
+
+@pytest.mark.parametrize(
+    "entry",
+    [e for e in MANIFEST if e["file"].endswith(".json")],
+    ids=[e["file"] for e in MANIFEST if e["file"].endswith(".json")],
+)
+def test_a_tables_own_runs_compare_unchanged_against_it(
+    entry: dict, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """`rxr-bench compare` of a table's own runs against it finds no change in any cell
+    (cells of equal seed scores once read as regressions through a last-bit difference
+    between their IQM and their interval)."""
+    monkeypatch.chdir(ROOT)
+    assert main(["compare", entry["command"][1], "--baseline", entry["file"]]) == 0
+    summary = capsys.readouterr().out.strip().splitlines()[-1]
+    assert summary.endswith(": 0 regressions, 0 improvements."), summary
