@@ -24,9 +24,6 @@ MATCHED_FIELDS = (
     "task_version",
 )
 
-RELATIVE_SLACK = 1e-9
-"""How far outside an interval (relative to its bounds) a cell still counts as inside it."""
-
 
 @dataclass
 class CellChange:
@@ -56,12 +53,9 @@ def _verdict(baseline: dict[str, Any], current: float, lower_is_better: bool) ->
         low = high = baseline["iqm"]
     if lower_is_better:
         current, low, high = -current, -high, -low
-    # Rounding slack: an IQM of equal seed scores can differ from them (and so from its own
-    # interval) in the last bit, and a table's own runs must never regress against it.
-    slack = RELATIVE_SLACK * max(abs(low), abs(high))
-    if current < low - slack:
+    if current < low:
         return "regression"
-    if current > high + slack:
+    if current > high:
         return "improvement"
     return "unchanged"
 

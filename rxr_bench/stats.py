@@ -59,7 +59,7 @@ def bootstrap_ci(
     if not samples or any(len(s) < 2 for s in samples):
         return (float("nan"), float("nan"))
     if all(np.all(s == s[0]) for s in samples) and len({float(s[0]) for s in samples}) == 1:
-        value = float(samples[0][0])
+        value = iqm(np.concatenate(samples))  # the cell's own IQM, to its last bit
         return (value, value)
     return _percentile_interval(samples, _pooled_iqm, confidence, resamples, seed)
 

@@ -82,6 +82,9 @@ def test_iqm_and_interval_on_known_values() -> None:
     assert iqm([1, 2, 3, 4, 100, 6, 7, 8]) == pytest.approx(np.mean([3, 4, 6, 7]))
     assert iqm([1.0, 2.0, 9.0]) == pytest.approx(4.0)  # three seeds: nothing trimmed
     assert bootstrap_ci([[2.0, 2.0, 2.0]]) == (2.0, 2.0)
+    # equal scores whose mean rounds off them: the interval is the cell's own IQM, bit for bit
+    same = [-2.1549948107055755e-05] * 3
+    assert bootstrap_ci([same]) == (iqm(same), iqm(same))
     assert all(np.isnan(bootstrap_ci([[1.0]])))  # one seed: no interval
 
 
