@@ -38,18 +38,15 @@ def test_the_manifest_lists_tables_and_the_script_makes_them() -> None:
         assert summary["cells"] == len(summary["finished"])
         # "skipped": complete before the sweep's last invocation (the scripts may be rerun)
         assert {c["status"] for c in summary["finished"]} <= {"complete", "skipped"}
-        for cell in summary["finished"]:
-            status = json.loads(
-                (ROOT / runs / Path(cell["directory"]).name / "status.json").read_text()
-            )
-            assert status["status"] == "complete", cell["directory"]
-        # every run evaluated on each listed hardware target, by the script's loop
+        # every run complete, and evaluated on each listed hardware target by the script's loop
         call = " ".join(["bash leaderboards/evaluate-targets.sh", '"$RUNS"', *entry["targets"]])
         assert call in script
         for cell in summary["finished"]:
+            run = ROOT / runs / Path(cell["directory"]).name
+            status = json.loads((run / "status.json").read_text())
+            assert status["status"] == "complete", cell["directory"]
             for target in entry["targets"]:
-                stored = Path(cell["directory"]).name, f"{target}-revolutions.json"
-                record = json.loads((ROOT / runs / stored[0] / "targets" / stored[1]).read_text())
+                record = json.loads((run / "targets" / f"{target}-revolutions.json").read_text())
                 assert record["complete"] and not record["git_commit"].endswith("+dirty")
 
 
