@@ -160,8 +160,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         run = Run.create(resolved, budget, directory, progress=progress, log=not args.no_progress)
         run.threads = args.threads
         run.record = Path(args.record) if args.record else None
+    from rxr_bench.interrupts import terminate_as_interrupt
+
     try:
-        summary = run.execute()
+        with terminate_as_interrupt():
+            summary = run.execute()
     except KeyboardInterrupt:
         print(
             f"rxr-bench run: interrupted; the last checkpoint is intact. "

@@ -111,6 +111,25 @@ def cli() -> CliRunner:
     return run
 
 
+@pytest.fixture
+def cli_inline(capsys: pytest.CaptureFixture[str]) -> CliRunner:
+    """``rxr-bench`` run in this process (``rxr_bench.cli.main``): for usage errors, which
+    need no fresh interpreter, at a fraction of a subprocess's start-up. What the console
+    script itself does with an exit code is tested through :func:`cli`."""
+    from rxr_bench.cli import main
+
+    def run(*args: str) -> subprocess.CompletedProcess[str]:
+        capsys.readouterr()
+        try:
+            code = main(list(args))
+        except SystemExit as exc:  # argparse's own usage errors
+            code = exc.code if isinstance(exc.code, int) else 2
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(["rxr-bench", *args], code, out, err)
+
+    return run
+
+
 def plugin_module(name: str, **hooks: object) -> tuple[PluginOrigin, ModuleType]:
     """An in-memory plugin module with the given hook implementations."""
     module = ModuleType(name)

@@ -45,8 +45,9 @@ def test_plugins_text_listing_groups_by_kind(cli: CliRunner) -> None:
     ],
 )
 def test_unknown_names_exit_2_with_did_you_mean(
-    cli: CliRunner, flag: str, bad: str, expected: str
+    cli_inline: CliRunner, flag: str, bad: str, expected: str
 ) -> None:
+    cli = cli_inline
     args = {"--method": "rxr", "--task": "gait", "--object": "cube", "--simulator": "mujoco"}
     args[flag] = bad
     result = cli("run", *[part for pair in args.items() for part in pair])
@@ -73,8 +74,8 @@ def test_usage_errors_are_one_line_and_exit_2(cli: CliRunner, args: tuple[str, .
     assert "error:" in result.stderr
 
 
-def test_negative_seed_is_a_usage_error(cli: CliRunner) -> None:
-    result = cli("run", "--method", "rxr", "--task", "gait", "--object", "U", "--seed", "-1")
+def test_negative_seed_is_a_usage_error(cli_inline: CliRunner) -> None:
+    result = cli_inline("run", "--method", "rxr", "--task", "gait", "--object", "U", "--seed", "-1")
     assert result.returncode == 2
     assert "seed must be a non-negative integer" in result.stderr
 
@@ -137,8 +138,9 @@ def _one_line_error(result: subprocess.CompletedProcess[str]) -> str:
 
 @pytest.mark.parametrize("case", list(BAD_INPUTS))
 def test_each_bad_input_is_one_line_with_its_exit_code(
-    cli: CliRunner, case: str, tmp_path: Path
+    cli_inline: CliRunner, case: str, tmp_path: Path
 ) -> None:
+    cli = cli_inline
     args, code, message = BAD_INPUTS[case]
     result = cli(*args, "--out", str(tmp_path / "out")) if args[0] == "sweep" else cli(*args)
     assert result.returncode == code, result.stderr
@@ -170,16 +172,16 @@ def hold_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     ],
 )
 def test_evaluate_refuses_bad_target_options(
-    cli: CliRunner, hold_run: Path, extra: tuple[str, ...], message: str
+    cli_inline: CliRunner, hold_run: Path, extra: tuple[str, ...], message: str
 ) -> None:
     before = sorted(p.name for p in hold_run.rglob("*"))
-    result = cli("evaluate", str(hold_run), *extra)
+    result = cli_inline("evaluate", str(hold_run), *extra)
     assert result.returncode == 2 and message in _one_line_error(result)
     assert sorted(p.name for p in hold_run.rglob("*")) == before  # nothing written
 
 
-def test_resume_with_other_flags_names_them(cli: CliRunner, hold_run: Path) -> None:
-    result = cli("run", "--resume", str(hold_run), "--seed", "0", "--budget", "small")
+def test_resume_with_other_flags_names_them(cli_inline: CliRunner, hold_run: Path) -> None:
+    result = cli_inline("run", "--resume", str(hold_run), "--seed", "0", "--budget", "small")
     assert result.returncode == 2
     assert "--resume takes the run's own configuration; drop --budget, --seed" in _one_line_error(
         result

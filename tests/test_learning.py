@@ -338,6 +338,28 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
     assert evaluation == json.loads((whole / "evaluation.json").read_text())
 
 
+def test_sigterm_stops_a_run_as_ctrl_c_does(tmp_path: Path) -> None:
+    """``kill``, ``timeout`` and schedulers send SIGTERM: the run records ``interrupted``
+    and says how to resume, instead of dying with a status that still reads ``running``."""
+    out = tmp_path / "run"
+    process = subprocess.Popen(
+        [str(SCRIPTS / "rxr-bench"), "run", "--method", "fi", "--task", "gait", "--object",
+         "cube", "--budget", "smoke", "--set", "train_steps=1000000", "--no-progress",
+         "--out", str(out)],
+        env={**os.environ, "RXR_BENCH_CACHE": str(tmp_path / "cache")},
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    deadline = time.monotonic() + 120
+    while not (out / "status.json").exists() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(0.5)  # inside a stage
+    process.send_signal(signal.SIGTERM)
+    _, err = process.communicate(timeout=120)
+    assert process.returncode == 130, err
+    assert f"Continue with: rxr-bench run --resume {out}" in err
+    assert json.loads((out / "status.json").read_text())["status"] == "interrupted"
+
+
 def test_a_damaged_checkpoint_is_a_one_line_error(cli: CliRunner, tmp_path: Path) -> None:
     out = tmp_path / "run"
     args = ["--method", "fi", "--task", "gait", "--object", "cube", "--budget", "smoke",
@@ -357,7 +379,8 @@ def test_a_damaged_checkpoint_is_a_one_line_error(cli: CliRunner, tmp_path: Path
     assert result.returncode == 1 and "missing optimizer" in result.stderr, result.stderr
 
 
-def test_run_usage_errors_exit_2(cli: CliRunner, tmp_path: Path) -> None:
+def test_run_usage_errors_exit_2(cli_inline: CliRunner, tmp_path: Path) -> None:
+    cli = cli_inline
     base = ["run", "--method", "fi", "--task", "gait", "--object", "cube"]
     bad_budget = cli(*base, "--budget", "smok")
     assert bad_budget.returncode == 2 and "did you mean 'smoke'?" in bad_budget.stderr

@@ -167,6 +167,31 @@ def test_concurrent_growers_grow_the_tree_once(tmp_path) -> None:
     assert summaries[0]["max_rotation_z"] == summaries[1]["max_rotation_z"]
 
 
+def test_a_run_waiting_on_a_tree_lock_says_whose(tmp_path, capsys) -> None:
+    """A run that needs a tree another process holds says so, naming that process, instead
+    of sitting silent for as long as the other run grows the tree."""
+    import sys
+
+    code = (
+        "import time; from pathlib import Path; from rxr_bench.tree.store import TreeStore\n"
+        f"with TreeStore(Path({str(tmp_path)!r})).lock('k'):\n"
+        "    print('held', flush=True); time.sleep(2)\n"
+    )
+    holder = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout is not None and holder.stdout.readline() == "held\n"
+        store = TreeStore(tmp_path)
+        with store.lock("other"):  # another tree's lock: no wait, nothing said
+            pass
+        assert capsys.readouterr().err == ""
+        with store.lock("k"):  # waits out the holder's 2 s
+            pass
+    finally:
+        holder.communicate(timeout=30)
+    err = capsys.readouterr().err
+    assert f"rxr-bench: waiting for tree k: PID {holder.pid} is growing or checking it" in err
+
+
 def test_different_parameters_give_a_different_cache_key(sim, tmp_path) -> None:
     store = TreeStore(tmp_path)
     a = grow_or_load(sim, PARAMS, 3, store)

@@ -72,13 +72,30 @@ class TreeStore:
     @contextlib.contextmanager
     def lock(self, key: str) -> Iterator[None]:
         """Hold the tree's growth lock: concurrent runs (processes of one sweep, or tasks on
-        one machine) that need the same tree wait for one growth, then load it."""
+        one machine) that need the same tree wait for one growth, then load it. The holder
+        writes its PID into the lock file, and a run that has to wait says for whom, once,
+        on stderr (a wait can last as long as the other run's growth)."""
         self.root.mkdir(parents=True, exist_ok=True)
-        with (self.root / f"{key}.lock").open("a") as handle:
-            fcntl.flock(handle, fcntl.LOCK_EX)
+        path = self.root / f"{key}.lock"
+        with path.open("a+") as handle:
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                print(
+                    f"rxr-bench: waiting for tree {key}: {lock_holder(path)} is growing or "
+                    "checking it (this run goes on when it is done)",
+                    file=sys.stderr,
+                    flush=True,
+                )
+                fcntl.flock(handle, fcntl.LOCK_EX)
+            handle.truncate(0)
+            handle.write(f"{os.getpid()}\n")
+            handle.flush()
             try:
                 yield
             finally:
+                handle.truncate(0)
+                handle.flush()
                 fcntl.flock(handle, fcntl.LOCK_UN)
 
     def paths(self, key: str) -> tuple[Path, Path]:
@@ -161,3 +178,13 @@ def _check_arrays(tree: Tree, nodes: int) -> None:
     parent = tree.parent
     if not np.issubdtype(parent.dtype, np.integer) or np.any(parent[1:] >= np.arange(1, nodes)):
         raise ValueError("parent links do not point to earlier nodes")
+
+
+def lock_holder(path: Path) -> str:
+    """Who holds a tree lock, from the PID its holder wrote: "PID 123", or "another
+    process" when the file does not say (a holder that has not written it yet)."""
+    try:
+        text = path.read_text().strip()
+    except OSError:
+        text = ""
+    return f"PID {text}" if text.isdigit() else "another process"
