@@ -360,7 +360,10 @@ def test_sigterm_stops_a_run_as_ctrl_c_does(tmp_path: Path) -> None:
     assert json.loads((out / "status.json").read_text())["status"] == "interrupted"
 
 
-def test_a_damaged_checkpoint_is_a_one_line_error(cli: CliRunner, tmp_path: Path) -> None:
+def test_a_damaged_checkpoint_is_a_one_line_error(
+    cli_inline: CliRunner, shared_cache: Path, tmp_path: Path
+) -> None:
+    cli = cli_inline  # in process: each refusal would otherwise cost a fresh interpreter
     out = tmp_path / "run"
     args = ["--method", "fi", "--task", "gait", "--object", "cube", "--budget", "smoke",
             "--set", "train_steps=512", "--no-progress"]  # fmt: skip
