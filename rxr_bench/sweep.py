@@ -6,9 +6,11 @@ process, writing its run directory under the sweep's folder, so ``rxr-bench lead
 run is complete is skipped, an interrupted one resumes from its checkpoint, and a failed one
 is retried up to ``retries`` times; each attempt appends to the cell's log under
 ``<folder>/logs/``. One failing cell never stops the others; ``<folder>/sweep.json`` and the
-printed summary list every cell's outcome. Runs that need the same tree share it through the
-content-addressed tree cache, whose per-tree lock makes concurrent runs wait for one growth
-(on Ray, workers must share the cache folder: ``$RXR_BENCH_CACHE`` is passed to every task).
+printed summary list every cell's outcome (``sweep.json`` names each cell's run directory and
+log relative to the folder, so a moved or shipped folder still reads right). Runs that need
+the same tree share it through the content-addressed tree cache, whose per-tree lock makes
+concurrent runs wait for one growth (on Ray, workers must share the cache folder:
+``$RXR_BENCH_CACHE`` is passed to every task).
 """
 
 from __future__ import annotations
@@ -289,6 +291,14 @@ class _Summary:
     finished: list[dict[str, Any]] = field(default_factory=list)
 
 
+def _relative(path: str, folder: Path) -> str:
+    """``path`` relative to the sweep's folder (as written, when it lies outside it)."""
+    try:
+        return str(Path(path).relative_to(folder))
+    except ValueError:
+        return path
+
+
 def write_summary(
     spec: SweepSpec, engine: str, cells: list[Cell], results: list[CellResult]
 ) -> None:
@@ -296,6 +306,14 @@ def write_summary(
         {**asdict(spec), "out": str(spec.out)},
         engine,
         len(cells),
-        [{**asdict(r), "cell": asdict(r.cell)} for r in results],
+        [
+            {
+                **asdict(r),
+                "cell": asdict(r.cell),
+                "directory": _relative(r.directory, spec.out),
+                "log": _relative(r.log, spec.out),
+            }
+            for r in results
+        ],
     )
     write_text(spec.out / "sweep.json", json.dumps(asdict(summary), indent=2) + "\n")

@@ -122,6 +122,10 @@ def test_a_crashing_cell_is_reported_and_the_rest_complete(
     by_method = {c["cell"]["method"]: c for c in summary["finished"]}
     assert by_method["fi"]["status"] == "complete"
     assert by_method["crashing"]["status"] == "failed" and by_method["crashing"]["attempts"] == 2
+    # paths relative to the sweep's folder: the folder can be moved or shipped
+    assert by_method["fi"]["directory"] == "fi-gait-cube-mujoco-s0-smoke"
+    assert (out / by_method["crashing"]["log"]).read_text() == log.read_text()
+    assert by_method["crashing"]["log"].startswith("logs/")
 
 
 def test_bad_grids_are_usage_errors(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
