@@ -23,8 +23,11 @@ simulator thread each (trees already cached).
 ``medium`` (version 1; version 2 changed only its evaluation set) is sized for at most 2
 hours per run on 2 cores from an empty cache, from the rates above: the 10,000-node tree ~8
 min, the check of its 6,000 path nodes ~8.5 min, 4M PPO steps ~70-95 min, the rest a few
-minutes. Its evaluation set is ``small``'s (the same evaluation trees and episodes give the
-same states), so the two budgets' figures describe the same states, in separate tables.
+minutes. Measured on December 18 (rxr_ipt, cube): the tree at ~21 nodes/s, the check of its
+3,478 distinct path states at ~9 states/s (6.5 min), PPO at 1,090 env steps/s alone (4M
+steps in about 61 min): about 80 minutes from an empty cache (docs/learning.md). Its
+evaluation set is ``small``'s (the same evaluation trees and episodes give the same states),
+so the two budgets' figures describe the same states, in separate tables.
 
 Version history: 2 (all budgets) added the evaluation set (``eval_tree_nodes``,
 ``eval_episodes`` episodes from its paths instead of repeats of the initial grasp). 3
