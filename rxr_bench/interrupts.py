@@ -16,7 +16,9 @@ from collections.abc import Iterator
 from types import FrameType
 
 
-def _raise_interrupt(signum: int, frame: FrameType | None) -> None:
+def raise_interrupt(signum: int, frame: FrameType | None) -> None:
+    """A signal handler that stops the main thread as Ctrl-C does (hardware targets set it
+    for SIGTERM while they hold a hand)."""
     raise KeyboardInterrupt
 
 
@@ -27,7 +29,7 @@ def terminate_as_interrupt() -> Iterator[None]:
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    previous = signal.signal(signal.SIGTERM, raise_interrupt)
     try:
         yield
     finally:

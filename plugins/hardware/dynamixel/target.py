@@ -64,6 +64,7 @@ from rxr_bench.hardware import (
     TrackerMonitor,
     TrialMonitor,
 )
+from rxr_bench.interrupts import raise_interrupt
 from rxr_bench.loop_clock import PeriodClock
 from rxr_bench.plugins import get_registry
 from rxr_bench.transfer import SimToRealLimits
@@ -253,7 +254,7 @@ class DynamixelHand(HardwareTarget):
                     "(or 'rxr-bench hardware reboot') before a trial"
                 )
         if threading.current_thread() is threading.main_thread():
-            self._previous_sigterm = signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+            self._previous_sigterm = signal.signal(signal.SIGTERM, raise_interrupt)
         if not self._torque_off():
             raise HardwareError(
                 f"dynamixel: {self._labels(self.unconfirmed)} did not confirm torque off, so "
@@ -538,7 +539,3 @@ class DynamixelHand(HardwareTarget):
                 f"{self.hand.n_fingers} fingertips"
             )
         return HandReading(self.time, q, self.setpoint.copy(), forces > TOUCH_THRESHOLD)
-
-
-def _sigterm_as_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
