@@ -19,6 +19,7 @@ RUNS=${RUNS:-leaderboards/runs/gait-small-sweep}
   --budget small --workers 2 --threads 1 --out "$RUNS" --no-progress
 
 bash leaderboards/evaluate-targets.sh "$RUNS" sim sim2real
+"$BIN" rescore "$RUNS"  # results of an older protocol version the current one can rescore
 
 "$BIN" leaderboard "$RUNS" --methods rxr_ipt,rxr,sgs,fi,hold,random --out leaderboards/gait-small.md
 "$BIN" leaderboard "$RUNS" --methods rxr_ipt,rxr,sgs,fi,hold,random --format json \

@@ -1,4 +1,5 @@
-"""Commands that read results: ``evaluate``, ``leaderboard`` and ``plot``."""
+"""Commands that read results: ``evaluate``, ``leaderboard``, ``compare``, ``rescore``,
+``sweep``, ``replay`` and ``plot``."""
 
 from __future__ import annotations
 
@@ -74,6 +75,26 @@ def cmd_compare(args: argparse.Namespace) -> int:
     changes = compare(current, baseline)
     sys.stdout.write(format_changes(changes))
     return 1 if any(c.verdict == "regression" for c in changes) else 0
+
+
+def cmd_rescore(args: argparse.Namespace) -> int:
+    from rxr_bench.leaderboard import find_run_dirs
+    from rxr_bench.rescore import current_protocols, rescore_run
+
+    protocols = current_protocols()
+    runs = find_run_dirs([Path(p) for p in args.runs])
+    rescored = 0
+    for run_dir in runs:
+        changes = rescore_run(run_dir, protocols)
+        rescored += bool(changes)
+        for change in changes:
+            print(f"{run_dir}/{change.describe()}")
+    print(
+        f"rxr-bench rescore: {rescored} of {len(runs)} run directories rescored "
+        "(the others hold only current versions, or versions no protocol can rescore)",
+        file=sys.stderr,
+    )
+    return 0
 
 
 def cmd_evaluate(args: argparse.Namespace) -> int:
@@ -322,6 +343,18 @@ def add_parsers(sub) -> None:
     comp.add_argument("--baseline", required=True, help="baseline leaderboard JSON file")
     comp.add_argument("--budget", help="only runs of this budget")
     comp.set_defaults(handler=cmd_compare)
+
+    rescore = sub.add_parser(
+        "rescore",
+        help="bring stored evaluations to the current protocol versions (nothing is re-run)",
+        description="Rewrite the stored results (evaluation.json, engines/, targets/) of every "
+        "run directory at or below RUNS whose protocol version is older than the current one "
+        "and one the protocol can rescore from the outcomes stored (e.g. revolutions v2 to v3: "
+        "the same episodes, a new speed). Prints each result changed, old and new metrics; "
+        "each result keeps 'rescored_from'. Runs need no checkpoint.",
+    )
+    rescore.add_argument("runs", nargs="+", metavar="RUNS", help="run directories or folders")
+    rescore.set_defaults(handler=cmd_rescore)
 
     evaluate = sub.add_parser(
         "evaluate",

@@ -299,13 +299,19 @@ def run_trials(
 
 def revolution_summary(rotation: np.ndarray, seconds: np.ndarray) -> dict[str, float]:
     """The paper's table from per-trial rotation (rad) and time held (s, at least one control
-    period): median whole revolutions, mean rotation speed (rad/s), mean rotation."""
+    period): median whole revolutions, mean rotation speed (rad/s: all the trials' rotation
+    over all their time held, so a trial counts in proportion to how long it held), mean
+    rotation.
+
+    The speed is not the mean of the trials' own speeds (revolutions protocol v2): a trial that
+    flicks the object 0.95 rad in 0.3 s and drops counted 3.2 rad/s there, and four such flicks
+    took a policy that turned 0.033 rad/s while it held to a mean of 0.851 rad/s."""
     rotation = np.asarray(rotation, dtype=float)
+    seconds = np.asarray(seconds, dtype=float)
     whole = np.floor(np.maximum(rotation, 0.0) / (2 * math.pi))
-    speed = rotation / np.asarray(seconds, dtype=float)
     return {
         "median_revolutions": float(np.median(whole)),
-        "mean_speed": float(np.mean(speed)),
+        "mean_speed": float(rotation.sum() / seconds.sum()),
         "mean_rotation_z": float(np.mean(rotation)),
     }
 

@@ -299,9 +299,15 @@ def _refuse_mixed(group: pd.DataFrame, columns: tuple[str, ...], where: str) -> 
             )
             label = column.replace("_", " ")
             plural = label if label.endswith("s") else f"{label}s"
+            rescore = (
+                ", or bring older results a protocol can rescore to its current version "
+                "with 'rxr-bench rescore RUNS'"
+                if column == "protocol_version"
+                else ""
+            )
             raise UsageError(
                 f"refusing to mix {plural} in {where}: {examples}; select runs of one "
-                f"(e.g. --budget NAME or fewer RUNS)"
+                f"(e.g. --budget NAME or fewer RUNS){rescore}"
             )
 
 

@@ -88,11 +88,21 @@ class Protocol(ABC):
     lower_is_better: ClassVar[tuple[str, ...]] = ()
     """Metrics where less is better (regression checks mirror their test)."""
 
+    rescores: ClassVar[tuple[str, ...]] = ()
+    """Older versions of this protocol that ran the same episodes and stored the outcomes
+    this version scores: their stored results can be brought to this version without
+    running anything (:meth:`score_stored`, ``rxr-bench rescore``, :mod:`rxr_bench.rescore`)."""
+
     @abstractmethod
     def plan(self, task: Task, control_dt: float) -> EpisodePlan: ...
 
     @abstractmethod
     def score(self, records: EpisodeRecords) -> dict[str, float]: ...
+
+    def score_stored(self, per_episode: dict[str, list], control_dt: float) -> dict[str, float]:
+        """This version's metrics from an older version's stored ``per_episode`` outcomes
+        (one of :attr:`rescores`); only protocols that declare ``rescores`` implement it."""
+        raise NotImplementedError(f"protocol {self.name!r} cannot rescore stored results")
 
 
 def run_episodes(

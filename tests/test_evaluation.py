@@ -54,9 +54,10 @@ def test_revolutions_counts_whole_turns_before_the_drop() -> None:
     )
     scores = Revolutions().score(rec)
     assert scores["median_revolutions"] == 1.0  # whole turns 0, 1, 1, 5, 0
-    speeds = np.array([0.5 / 1.0, (two_pi + 0.1) / 10, (2 * two_pi - 0.01) / 20,
-                       5 * two_pi / 60, -3.0 / 3.0])  # fmt: skip
-    assert scores["mean_speed"] == pytest.approx(speeds.mean())
+    # all the rotation over all the time held (v3), not the mean of the trials' own speeds
+    # (v2: 0.5 rad in 1 s would count 0.5 rad/s beside the 60-s trial's 0.52)
+    rotation = 0.5 + (two_pi + 0.1) + (2 * two_pi - 0.01) + 5 * two_pi - 3.0
+    assert scores["mean_speed"] == pytest.approx(rotation / (1 + 10 + 20 + 60 + 3))
     plan = Revolutions(trials=10, trial_seconds=60.0).plan(None, 0.1)  # type: ignore[arg-type]
     assert plan == EpisodePlan(starts=10, horizon=600, from_grasp=True)
     with pytest.raises(ValueError, match="trials"):

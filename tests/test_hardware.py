@@ -119,8 +119,8 @@ def test_evaluate_on_sim2real_prints_the_table_and_the_leaderboard_shows_the_gap
         trials = stored["trials"]
         expected = float(np.median([t["revolutions"] for t in trials]))
         assert stored["metrics"]["median_revolutions"] == expected
-        speeds = [t["rotation"] / t["seconds"] for t in trials]
-        assert stored["metrics"]["mean_speed"] == pytest.approx(np.mean(speeds))
+        speed = sum(t["rotation"] for t in trials) / sum(t["seconds"] for t in trials)
+        assert stored["metrics"]["mean_speed"] == pytest.approx(speed)
     assert main(["leaderboard", str(smoke_run), "--format", "json"]) == 0
     data = json.loads(capsys.readouterr().out)
     tables = {

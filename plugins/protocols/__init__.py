@@ -31,7 +31,7 @@ def register_protocols(register: Callable[[ProtocolSpec], None]) -> None:
             description="Real-hand protocol: median whole revolutions before a drop, mean speed",
             factory="rxr_bench_plugins.protocols.revolutions:Revolutions",
             tasks=("gait",),
-            version="2",
+            version="3",
             options=(
                 Option("trials", int, 10, "consecutive trials (paper: 10)"),
                 Option("trial_seconds", float, 60.0, "longest trial, s (ends earlier at a drop)"),
