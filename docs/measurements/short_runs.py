@@ -22,8 +22,12 @@ bonus), and a drop forfeits ``P`` per remaining step, as the task's drop rule do
 cap: a step that pushes the object into the palm and links (many non-fingertip contacts,
 drift beyond 1 cm) then costs ``P - 0.2`` net where it cost nothing.
 
+With ``--gravity F`` the tree resets are trained under a gravity curriculum, as ``gc`` trains
+its fixed grasp: gravity rises linearly from 0 to full over the first ``F`` of the steps and
+stays full for the rest (the evaluations run at full gravity, as always).
+
 python docs/measurements/short_runs.py STEPS [--anchor K | --leak L | --relative] [--pose W]
-    [--cap P] [--seed S] [KEY=VALUE ...]  (--ppo)
+    [--cap P] [--gravity F] [--seed S] [KEY=VALUE ...]  (--ppo)
 """
 
 from __future__ import annotations
@@ -43,6 +47,7 @@ from rxr_bench.budgets import get_budget
 from rxr_bench.evalset import EvalSet, build_eval_set
 from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic
 from rxr_bench.ppo_config import ppo_config, ppo_overrides
+from rxr_bench.simulator import STANDARD_GRAVITY
 from rxr_bench.task import ACTION_SCALE
 from rxr_bench.torch_env import RxrTorchEnv
 from rxr_bench.validation import Validator
@@ -126,6 +131,7 @@ def main() -> None:
     parser.add_argument("--relative", action="store_true")
     parser.add_argument("--pose", type=float, default=0.0)
     parser.add_argument("--cap", type=float, default=0.0)
+    parser.add_argument("--gravity", type=float, default=0.0)
     parser.add_argument("--seed", type=int, default=0, help="training seed (resets stay seed 0's)")
     parser.add_argument("ppo", nargs="*")
     args = parser.parse_intermixed_args()
@@ -145,6 +151,9 @@ def main() -> None:
         gait.PENALTY_CAP = args.cap
     budget = get_budget("small")
     source = training_source(sim)
+    if args.gravity > 0:
+        ramp = args.gravity * args.steps
+        source.gravity = lambda steps: STANDARD_GRAVITY * min(1.0, max(0, steps) / ramp)
     batch = envs.EpisodeBatch(task, sim, 16, "down", source, args.seed)
     env = RxrTorchEnv(batch, source, seed=args.seed, schedule_steps=args.steps)
     config = ppo_config(overrides)
@@ -160,7 +169,7 @@ def main() -> None:
     TRAINING["pose"] = 0.0
     gait.PENALTY_CAP = cap
     print(f"seed {args.seed} anchor {args.anchor} leak {args.leak} relative {args.relative} "
-          f"pose {args.pose} cap {args.cap or cap} "
+          f"pose {args.pose} cap {args.cap or cap} gravity {args.gravity} "
           f"{overrides}: {time.time() - started:.0f} s; "
           f"training return by eighths {means}")  # fmt: skip
     states = source.states()
