@@ -11,16 +11,21 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
 from rxr_bench.envs import EpisodeBatch
+from rxr_bench.errors import RxrBenchError
 from rxr_bench.evalset import EvalSet
+from rxr_bench.plugins import get_registry
 from rxr_bench.progress import Progress
 from rxr_bench.recording import Recorder
 from rxr_bench.simulator import STANDARD_GRAVITY, Simulator
 from rxr_bench.task import HELD_TIPS, Task
+
+if TYPE_CHECKING:
+    from rxr_bench.budgets import Budget
 
 
 @dataclass(frozen=True)
@@ -103,6 +108,29 @@ class Protocol(ABC):
         """This version's metrics from an older version's stored ``per_episode`` outcomes
         (one of :attr:`rescores`); only protocols that declare ``rescores`` implement it."""
         raise NotImplementedError(f"protocol {self.name!r} cannot rescore stored results")
+
+
+def load_protocols(task: str | None = None, budget: Budget | None = None) -> list[Protocol]:
+    """Every registered protocol that applies to ``task`` (every one when None), built with
+    its defaults, and the options the budget sizes (``trial_seconds``) where the protocol
+    declares them."""
+    sized = {} if budget is None else {"trial_seconds": float(budget.trial_seconds)}
+    protocols = []
+    for entry in get_registry().entries("protocol"):
+        spec = entry.spec
+        if task is not None and spec.tasks and task not in spec.tasks:
+            continue
+        if not spec.built:
+            continue
+        defaults = spec.defaults()
+        options = {**defaults, **{k: v for k, v in sized.items() if k in defaults}}
+        protocol = spec.load_factory()(**options)
+        if not isinstance(protocol, Protocol):
+            raise RxrBenchError(
+                f"protocol '{spec.name}' factory returned {type(protocol).__name__}"
+            )
+        protocols.append(protocol)
+    return protocols
 
 
 def run_episodes(

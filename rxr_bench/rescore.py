@@ -20,12 +20,11 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any
 
-from rxr_bench.atomic import write_text
+from rxr_bench.atomic import write_json
 from rxr_bench.cross_engine import ENGINES_DIR
 from rxr_bench.hand import HAND
 from rxr_bench.hardware import TARGETS_DIR, TrialResult, summarise_trials
-from rxr_bench.plugins import get_registry
-from rxr_bench.protocols import Protocol
+from rxr_bench.protocols import Protocol, load_protocols
 
 
 @dataclass(frozen=True)
@@ -49,13 +48,8 @@ class Rescored:
 
 
 def current_protocols() -> dict[str, Protocol]:
-    """Every registered, built protocol, with its default options."""
-    protocols = {}
-    for entry in get_registry().entries("protocol"):
-        spec = entry.spec
-        if spec.built:
-            protocols[spec.name] = spec.load_factory()(**spec.defaults())
-    return protocols
+    """Every registered, built protocol, with its default options, by name."""
+    return {protocol.name: protocol for protocol in load_protocols()}
 
 
 def rescore_run(run_dir: Path, protocols: dict[str, Protocol] | None = None) -> list[Rescored]:
@@ -69,14 +63,14 @@ def rescore_run(run_dir: Path, protocols: dict[str, Protocol] | None = None) -> 
         if isinstance(data, dict) and isinstance(data.get("protocols"), dict):
             changes = _rescore_protocols(data["protocols"], protocols, _name(path, run_dir))
             if changes:
-                _write(path, data)
+                write_json(path, data)
                 done.extend(changes)
     for path in sorted((run_dir / TARGETS_DIR).glob("*.json")):
         data = _read(path)
         if isinstance(data, dict) and data.get("complete"):
             change = _rescore_target(data, protocols, _name(path, run_dir))
             if change is not None:
-                _write(path, data)
+                write_json(path, data)
                 done.append(change)
     return done
 
@@ -140,10 +134,6 @@ def _read(path: Path) -> Any:
         return json.loads(path.read_text())
     except (OSError, ValueError):
         return None
-
-
-def _write(path: Path, data: Any) -> None:
-    write_text(path, json.dumps(data, indent=2, default=str) + "\n")
 
 
 def _name(path: Path, run_dir: Path) -> str:

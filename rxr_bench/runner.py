@@ -38,7 +38,7 @@ from typing import Any
 import torch
 
 from rxr_bench import SUITE_VERSION, __version__
-from rxr_bench.atomic import write_text
+from rxr_bench.atomic import write_json, write_text
 from rxr_bench.budgets import Budget, reset_source_sizes
 from rxr_bench.build import build_simulator
 from rxr_bench.checkpoints import read_checkpoint
@@ -50,7 +50,7 @@ from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic
 from rxr_bench.ppo_config import ppo_config
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
-from rxr_bench.protocols import Protocol, evaluate_protocols
+from rxr_bench.protocols import evaluate_protocols, load_protocols
 from rxr_bench.recording import Recorder
 from rxr_bench.reference import Policy, reference_policy
 from rxr_bench.resets import ResetSource
@@ -69,10 +69,6 @@ CURVE_FIELDS = (
 )
 VALIDATION_FIELDS = ("steps", "mean_return", "drop_rate", "mean_rotation_z")
 SIM_THREADS = 2
-
-
-def write_json(path: Path, value: Any) -> None:
-    write_text(path, json.dumps(value, indent=2, default=str) + "\n")
 
 
 def git_commit() -> str:
@@ -441,28 +437,6 @@ class Run:
             trainer.train(on_iteration)
         finally:
             bar.close()
-
-
-def load_protocols(task: str, budget: Budget | None = None) -> list[Protocol]:
-    """Every registered protocol that applies to ``task``, built with its defaults, and the
-    options the budget sizes (``trial_seconds``) where the protocol declares them."""
-    sized = {} if budget is None else {"trial_seconds": float(budget.trial_seconds)}
-    protocols = []
-    for entry in get_registry().entries("protocol"):
-        spec = entry.spec
-        if spec.tasks and task not in spec.tasks:
-            continue
-        if not spec.built:
-            continue
-        defaults = spec.defaults()
-        options = {**defaults, **{k: v for k, v in sized.items() if k in defaults}}
-        protocol = spec.load_factory()(**options)
-        if not isinstance(protocol, Protocol):
-            raise RxrBenchError(
-                f"protocol '{spec.name}' factory returned {type(protocol).__name__}"
-            )
-        protocols.append(protocol)
-    return protocols
 
 
 def chosen_weights(state: dict[str, Any]) -> dict[str, Any]:
