@@ -34,6 +34,8 @@ def _component_rows(registry: Registry) -> dict[str, list[dict[str, object]]]:
                 "description": entry.spec.description,
                 "version": entry.spec.version,
                 "built": entry.spec.built,
+                "missing": entry.spec.missing(),
+                "extra": entry.spec.extra,
                 "status": "loaded",
                 "plugin": entry.origin.as_dict(),
                 "options": [
@@ -68,6 +70,8 @@ def cmd_plugins(args: argparse.Namespace) -> int:
             plugin = row["plugin"]
             assert isinstance(plugin, dict)
             built = "" if row["built"] else "  [not built yet]"
+            if row["missing"]:
+                built += f"  [needs: pip install '{row['extra']}']"
             print(
                 f"  {row['name']:<12} v{row['version']:<3} {row['description']}{built}\n"
                 f"  {'':<12}      from {plugin['distribution']} {plugin['version']} "

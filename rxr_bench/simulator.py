@@ -195,6 +195,12 @@ class Simulator(ABC):
     def object_inertia(self) -> tuple[float, np.ndarray]:
         """The engine's object mass (kg) and 3x3 inertia about its COM in the object frame."""
 
+    @property
+    def parallel_width(self) -> int:
+        """How many states one step advances for about the cost of one (the CPU engine's
+        threads, a GPU's thousands of worlds): the G-RRT holds that many candidates at once."""
+        return max(1, int(getattr(self, "nthread", 1)))
+
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release engine resources (threads, clients, processes)."""
 

@@ -13,6 +13,7 @@ version, so results produced by old and new definitions never mix in one table.
 from __future__ import annotations
 
 import importlib
+import importlib.util
 import re
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
@@ -78,6 +79,11 @@ class ComponentSpec:
     factory: Callable[..., Any] | str | None
     options: tuple[Option, ...] = ()
     version: str = "1"
+    requires: tuple[str, ...] = ()
+    """Top-level modules of optional packages the factory imports (e.g. ``warp``), which
+    only an extra of the plugin's distribution installs."""
+    extra: str = ""
+    """The pip requirement that installs ``requires`` (e.g. ``rxr-bench[gpu]``)."""
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not NAME_PATTERN.match(self.name):
@@ -106,9 +112,20 @@ class ComponentSpec:
             return self.factory
         return self._load(self.factory, "factory")
 
+    def missing(self) -> list[str]:
+        """The modules of ``requires`` that are not installed."""
+        return [name for name in self.requires if importlib.util.find_spec(name) is None]
+
     def _load(self, reference: str, what: str) -> Callable[..., Any]:
-        """Import a lazy ``module:attribute`` reference of this component."""
+        """Import a lazy ``module:attribute`` reference of this component; a missing
+        optional package is a usage error that says what to install."""
         module_name, _, attribute = reference.partition(":")
+        missing = self.missing()
+        if missing:
+            install = f": pip install '{self.extra}'" if self.extra else ""
+            raise UsageError(
+                f"{self.kind} '{self.name}' needs {', '.join(missing)}, not installed{install}"
+            )
         module = importlib.import_module(module_name)
         try:
             target = module

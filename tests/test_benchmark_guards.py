@@ -98,10 +98,9 @@ def test_a_slower_update_fails_the_plain_torch_floor(monkeypatch) -> None:
 
 
 def test_a_slower_mujoco_step_fails_its_floor(monkeypatch) -> None:
-    from rxr_bench_plugins.simulators import mujoco_backend
+    from rxr_bench_plugins.simulators.mujoco_backend import MujocoSimulator
 
-    monkeypatch.setattr(mujoco_backend, "setpoint_profile",
-                        slowed(mujoco_backend, "setpoint_profile", 0.03))  # fmt: skip
+    monkeypatch.setattr(MujocoSimulator, "_profile", slowed(MujocoSimulator, "_profile", 0.03))
     ratio, _ = test_simulator_speed.measure(rounds=2)
     assert ratio.best < test_simulator_speed.FLOOR
 

@@ -146,7 +146,7 @@ class Grower:
         root_quat = sim.object_pose(sim.initial_state())[1]
         self.space: TreeSpace = SPACES[params.space](sim.hand.joint_ranges, root_quat)
         self.check = StabilityCheck(params.hold_seconds, params.speed_limit)
-        self.lazy_batch = max(1, getattr(sim, "nthread", 1))
+        self.lazy_batch = sim.parallel_width
 
     def root_tree(self) -> Tree:
         root = self.sim.initial_state()[None]
