@@ -6,8 +6,9 @@
     python3 dev.py bench  # the speed benchmarks in full (ratios against same-run baselines)
 
 Each command is complete by itself on a fresh machine with nothing but Python 3.11: it creates
-``.venv``, installs the project (editable) with its development extras, and reinstalls only
-when pyproject.toml or this file changes. Extra arguments are passed to the underlying tool.
+``.venv``, installs the project (editable) with its development and ``gpu`` extras (MuJoCo
+Warp's tests run on its CPU device), and reinstalls only when pyproject.toml or this file
+changes. Extra arguments are passed to the underlying tool.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ def ensure_env() -> None:
     pip = [str(PYTHON), "-m", "pip", "install", "--disable-pip-version-check", "-q"]
     if EXTRA_REQUIREMENTS and call([*pip, *EXTRA_REQUIREMENTS]) != 0:
         sys.exit("dev.py: error: installing pinned requirements failed")
-    if call([*pip, "-e", ".[dev]"]) != 0:
+    if call([*pip, "-e", ".[dev,gpu]"]) != 0:  # gpu: the mujoco_warp tests run on Warp's CPU
         sys.exit("dev.py: error: installing rxr-bench failed")
     STAMP.write_text(want)
 

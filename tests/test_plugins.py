@@ -14,7 +14,7 @@ from rxr_bench.specs import ResetSourceSpec, SimulatorSpec, TaskSpec
 from tests.conftest import plugin_module
 
 BUILTIN_NAMES = {
-    "simulator": ["mujoco", "pybullet"],
+    "simulator": ["mujoco", "mujoco_warp", "pybullet"],
     "reset_source": ["er", "fi", "gc", "rxr_tree", "sgs"],
     "pretraining": ["ipt"],
     "hardware_target": ["dynamixel", "sim", "sim2real"],

@@ -1,0 +1,201 @@
+"""The mujoco_warp backend against the MuJoCo CPU backend, measured in one run on one machine.
+
+    python benchmarks/gpu_speed.py [--device auto|cpu|cuda:N] [--quick] [--out FILE.json]
+
+The figures the GPU physics issue asks for, each with its goal:
+
+- ``physics``: physics steps/s of the batched step (one control period of noisy setpoints
+  from the cube's grasp) for the CPU engine on every core, and for MuJoCo Warp at each
+  world count (goal: at least 1e6 on one H100);
+- ``grrt``: G-RRT nodes/s growing the same gait tree (``K_max`` 16, the suite's) on each
+  backend, and on MuJoCo Warp with ``K_max`` 1024 (the paper's parallel samples per
+  expansion: another tree, the width a GPU can use) (goal: 100x the CPU backend's);
+- ``environment``: environment steps/s of the batched gait environment (random actions,
+  fixed-grasp resets, readout every step, as PPO collects) at each copy count;
+- ``ppo``: PPO environment steps/s of whole training iterations (collection and updates,
+  torch on the CPU) at the largest copy count, and the wall time of the paper's gait
+  budget (convergence within 50M steps, the paper's fig. 5) projected from it (goal:
+  under an hour on one GPU).
+
+Without a CUDA device it runs on Warp's CPU device: ``--quick`` sizes check that the
+script works, not the speed (the CPU engine is far faster there). The JSON report is
+written atomically. ``benchmarks/test_gpu_speed.py`` runs the physics figure under pytest
+and skips without a GPU.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from rxr_bench.atomic import write_json
+from rxr_bench.build import build_simulator
+from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.plugins import get_registry
+from rxr_bench.tree.grrt import Grower, TreeParams
+
+PAPER_GAIT_STEPS = 50_000_000
+"""The paper's finger-gaiting runs converge within 50M environment steps (sec. 7)."""
+GOALS = {"physics_steps_per_s": 1e6, "grrt_speedup": 100.0, "paper_gait_hours": 1.0}
+
+
+def sizes(quick: bool, cuda: bool) -> dict[str, Any]:
+    if quick:
+        return {"worlds": [8, 32], "envs": [8], "nodes": 3, "ppo_envs": 8, "ppo_steps": 32}
+    if not cuda:
+        return {"worlds": [16, 64], "envs": [16, 64], "nodes": 8, "ppo_envs": 64, "ppo_steps": 32}
+    return {
+        "worlds": [1024, 4096, 16384],
+        "envs": [1024, 4096],
+        "nodes": 64,
+        "ppo_envs": 4096,
+        "ppo_steps": 32,
+    }
+
+
+def best_of(function, rounds: int = 3) -> float:
+    """The fastest of ``rounds`` calls (after one warm-up call), seconds."""
+    function()
+    times = []
+    for _ in range(rounds):
+        started = time.perf_counter()
+        function()
+        times.append(time.perf_counter() - started)
+    return min(times)
+
+
+def physics(sim, worlds: int) -> float:
+    states = np.repeat(sim.initial_state()[None], worlds, axis=0)
+    rng = np.random.default_rng(0)
+    setpoints = sim.readout(states[:1]).setpoint[:, None] + rng.normal(0, 0.1, (worlds, 1, 15))
+    setpoints = sim.hand.clip_to_ranges(setpoints)
+    seconds = best_of(lambda: sim.step(states, setpoints))
+    return worlds * sim.hand.substeps / seconds
+
+
+def grrt(sim, nodes: int, kmax: int) -> float:
+    grower = Grower(sim, TreeParams(space="gait", kmax=kmax, seed=11))
+    started = time.perf_counter()
+    tree = grower.grow(nodes)
+    return (len(tree) - 1) / (time.perf_counter() - started)
+
+
+def environment(sim, copies: int, periods: int = 5) -> float:
+    task = load_task("gait")
+    source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=0)
+    batch = EpisodeBatch(task, sim, copies, "down", source)
+    rng = np.random.default_rng(0)
+    batch.reset(np.arange(copies), rng)
+
+    def run() -> None:
+        for _ in range(periods):
+            batch.step(rng.uniform(-0.1, 0.1, (copies, 15)))
+
+    return copies * periods / best_of(run, rounds=2)
+
+
+def ppo(sim, copies: int, rollout_steps: int) -> float:
+    import torch
+
+    from rxr_bench.ppo import ActorCritic, PPOTrainer
+    from rxr_bench.ppo_config import PPOConfig
+    from rxr_bench.torch_env import RxrTorchEnv
+
+    torch.set_num_threads(max(1, (os.cpu_count() or 1)))
+    task = load_task("gait")
+    source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=0)
+    batch = EpisodeBatch(task, sim, copies, "down", source)
+    env = RxrTorchEnv(batch, source, seed=0)
+    config = PPOConfig()
+    net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
+    frames = copies * rollout_steps
+    with tempfile.TemporaryDirectory() as folder:
+        trainer = PPOTrainer(
+            env, net, config, 2 * frames, rollout_steps, 4, max(64, frames // 4), 0,
+            Path(folder) / "checkpoint.pt",
+        )  # fmt: skip
+        started = time.perf_counter()
+        trainer.train()
+        seconds = time.perf_counter() - started
+    return trainer.steps / seconds
+
+
+def measure(device: str, quick: bool) -> dict[str, Any]:
+    registry = get_registry()
+    threads = os.cpu_count() or 1
+    cpu = build_simulator(registry, "mujoco", "cube", options={"nthread": threads})
+    warp = build_simulator(registry, "mujoco_warp", "cube", options={"device": device})
+    cuda = bool(warp.device.is_cuda)
+    plan = sizes(quick, cuda)
+    report: dict[str, Any] = {
+        "device": str(warp.device),
+        "device_name": getattr(warp.device, "name", str(warp.device)),
+        "cpu_threads": threads,
+        "quick": quick,
+        "goals": GOALS,
+    }
+    print(f"device {report['device_name']}, CPU engine on {threads} threads", flush=True)
+    cpu_physics = physics(cpu, max(plan["worlds"][0], threads))
+    warp_physics = {w: physics(warp, w) for w in plan["worlds"]}
+    report["physics"] = {"cpu_steps_per_s": cpu_physics, "warp_steps_per_s": warp_physics}
+    print(f"physics steps/s: cpu {cpu_physics:,.0f}, warp {warp_physics}", flush=True)
+    nodes = plan["nodes"]
+    cpu_nodes, warp_nodes = grrt(cpu, nodes, 16), grrt(warp, nodes, 16)
+    wide = grrt(warp, nodes, 1024) if cuda else None
+    report["grrt"] = {
+        "nodes": nodes,
+        "cpu_nodes_per_s": cpu_nodes,
+        "warp_nodes_per_s": warp_nodes,
+        "warp_kmax1024_nodes_per_s": wide,
+        "speedup": warp_nodes / cpu_nodes,
+    }
+    print(f"G-RRT nodes/s: cpu {cpu_nodes:.2f}, warp {warp_nodes:.2f}, K_max 1024 {wide}")
+    report["environment"] = {
+        "cpu_steps_per_s": environment(cpu, plan["envs"][0]),
+        "warp_steps_per_s": {c: environment(warp, c) for c in plan["envs"]},
+    }
+    print(f"environment steps/s: {report['environment']}", flush=True)
+    rate = ppo(warp, plan["ppo_envs"], plan["ppo_steps"])
+    cpu_rate = ppo(cpu, 16, plan["ppo_steps"])
+    report["ppo"] = {
+        "copies": plan["ppo_envs"],
+        "warp_env_steps_per_s": rate,
+        "cpu_env_steps_per_s_16_copies": cpu_rate,
+        "paper_gait_steps": PAPER_GAIT_STEPS,
+        "paper_gait_hours_warp": PAPER_GAIT_STEPS / rate / 3600,
+        "paper_gait_hours_cpu": PAPER_GAIT_STEPS / cpu_rate / 3600,
+    }
+    print(f"PPO env steps/s: warp {rate:,.0f} ({plan['ppo_envs']} copies), cpu {cpu_rate:,.0f}")
+    best = max(warp_physics.values())
+    report["verdict"] = {
+        "physics_steps_per_s": best >= GOALS["physics_steps_per_s"],
+        "grrt_speedup": report["grrt"]["speedup"] >= GOALS["grrt_speedup"],
+        "paper_gait_hours": report["ppo"]["paper_gait_hours_warp"] <= GOALS["paper_gait_hours"],
+    }
+    cpu.close()
+    warp.close()
+    return report
+
+
+def main(argv: list[str]) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="auto", help="Warp device (default: auto)")
+    parser.add_argument("--quick", action="store_true", help="tiny sizes: check the script")
+    parser.add_argument("--out", type=Path, default=Path("gpu_speed.json"), help="JSON report")
+    args = parser.parse_args(argv)
+    report = measure(args.device, args.quick)
+    write_json(args.out, json.loads(json.dumps(report, default=str)))
+    print(f"wrote {args.out}: {report['verdict']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv[1:]))
