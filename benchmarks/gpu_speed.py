@@ -7,9 +7,10 @@ The figures the GPU physics issue asks for, each with its goal:
 - ``physics``: physics steps/s of the batched step (one control period of noisy setpoints
   from the cube's grasp) for the CPU engine on every core, and for MuJoCo Warp at each
   world count (goal: at least 1e6 on one H100);
-- ``grrt``: G-RRT nodes/s growing the same gait tree (``K_max`` 16, the suite's) on each
-  backend, and on MuJoCo Warp with ``K_max`` 1024 (the paper's parallel samples per
-  expansion: another tree, the width a GPU can use) (goal: 100x the CPU backend's);
+- ``grrt``: G-RRT nodes/s growing the same gait tree (``K_max`` 16, one expansion at a time,
+  the suite's) on each backend, and on MuJoCo Warp with 16 expansions of ``K_max`` 1024
+  drawn together (``TreeParams.batch``: the paper's 16 x 1024 parallel samples, another
+  tree, the width a GPU can use) (goal: 100x the CPU backend's);
 - ``environment``: environment steps/s of the batched gait environment (random actions,
   fixed-grasp resets, readout every step, as PPO collects) at each copy count;
 - ``ppo``: PPO environment steps/s of whole training iterations (collection and updates,
@@ -49,13 +50,16 @@ GOALS = {"physics_steps_per_s": 1e6, "grrt_speedup": 100.0, "paper_gait_hours": 
 
 def sizes(quick: bool, cuda: bool) -> dict[str, Any]:
     if quick:
-        return {"worlds": [8, 32], "envs": [8], "nodes": 3, "ppo_envs": 8, "ppo_steps": 32}
+        return {"worlds": [8, 32], "envs": [8], "nodes": 3, "wide": (16, 2), "ppo_envs": 8,
+                "ppo_steps": 32}  # fmt: skip
     if not cuda:
-        return {"worlds": [16, 64], "envs": [16, 64], "nodes": 8, "ppo_envs": 64, "ppo_steps": 32}
+        return {"worlds": [16, 64], "envs": [16, 64], "nodes": 8, "wide": (16, 4),
+                "ppo_envs": 64, "ppo_steps": 32}  # fmt: skip
     return {
         "worlds": [1024, 4096, 16384],
         "envs": [1024, 4096],
         "nodes": 64,
+        "wide": (1024, 16),
         "ppo_envs": 4096,
         "ppo_steps": 32,
     }
@@ -81,11 +85,10 @@ def physics(sim, worlds: int) -> float:
     return worlds * sim.hand.substeps / seconds
 
 
-def grrt(sim, nodes: int, kmax: int) -> float:
-    grower = Grower(sim, TreeParams(space="gait", kmax=kmax, seed=11))
-    started = time.perf_counter()
-    tree = grower.grow(nodes)
-    return (len(tree) - 1) / (time.perf_counter() - started)
+def grrt(sim, nodes: int, kmax: int, batch: int = 1) -> float:
+    grower = Grower(sim, TreeParams(space="gait", kmax=kmax, seed=11, batch=batch))
+    grower.root_tree()  # the initial grasp settles outside the timing
+    return grower.grow(nodes + 1)[2].nodes_per_second
 
 
 def environment(sim, copies: int, periods: int = 5) -> float:
@@ -149,15 +152,16 @@ def measure(device: str, quick: bool) -> dict[str, Any]:
     print(f"physics steps/s: cpu {cpu_physics:,.0f}, warp {warp_physics}", flush=True)
     nodes = plan["nodes"]
     cpu_nodes, warp_nodes = grrt(cpu, nodes, 16), grrt(warp, nodes, 16)
-    wide = grrt(warp, nodes, 1024) if cuda else None
+    wide = grrt(warp, nodes, *plan["wide"])
     report["grrt"] = {
         "nodes": nodes,
         "cpu_nodes_per_s": cpu_nodes,
         "warp_nodes_per_s": warp_nodes,
-        "warp_kmax1024_nodes_per_s": wide,
+        "wide": {"kmax": plan["wide"][0], "batch": plan["wide"][1], "nodes_per_s": wide},
         "speedup": warp_nodes / cpu_nodes,
+        "wide_speedup": wide / cpu_nodes,
     }
-    print(f"G-RRT nodes/s: cpu {cpu_nodes:.2f}, warp {warp_nodes:.2f}, K_max 1024 {wide}")
+    print(f"G-RRT nodes/s: cpu {cpu_nodes:.2f}, warp {warp_nodes:.2f}, wide {wide:.2f}")
     report["environment"] = {
         "cpu_steps_per_s": environment(cpu, plan["envs"][0]),
         "warp_steps_per_s": {c: environment(warp, c) for c in plan["envs"]},
@@ -177,7 +181,7 @@ def measure(device: str, quick: bool) -> dict[str, Any]:
     best = max(warp_physics.values())
     report["verdict"] = {
         "physics_steps_per_s": best >= GOALS["physics_steps_per_s"],
-        "grrt_speedup": report["grrt"]["speedup"] >= GOALS["grrt_speedup"],
+        "grrt_speedup": report["grrt"]["wide_speedup"] >= GOALS["grrt_speedup"],
         "paper_gait_hours": report["ppo"]["paper_gait_hours_warp"] <= GOALS["paper_gait_hours"],
     }
     cpu.close()

@@ -98,6 +98,10 @@ class Budget:
     is evaluated with its last weights."""
     validation_every: int = 0
     """PPO steps between validations (and once before the first update)."""
+    tree_batch: int = 1
+    """G-RRT expansions drawn together (``TreeParams.batch``): 1 in every budget, Alg. 1 as
+    written; ``--set tree_batch=16 --set kmax=1024`` is the paper's 16 x 1024 parallel
+    samples, for a GPU backend (another tree)."""
     trial_seconds: int = 60
     """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
     hand: until the object falls; 60 s caps it). Only ``smoke`` shortens it."""
@@ -148,6 +152,7 @@ def reset_source_sizes(budget: Budget) -> dict[str, int]:
         "reset_nodes": budget.reset_nodes,
         "trees": budget.tree_count,
         "kmax": budget.kmax,
+        "batch": budget.tree_batch,
         "pool": budget.sgs_pool,
         "anneal_steps": budget.gc_anneal_steps,
     }

@@ -257,9 +257,9 @@ def cmd_tree(args: argparse.Namespace) -> int:
 
     registry = get_registry()
     registry.get("task", args.task)
-    if args.nodes < 1 or args.kmax < 1 or args.alpha <= 0 or args.reset_nodes < 1:
+    if min(args.nodes, args.kmax, args.batch, args.reset_nodes) < 1 or args.alpha <= 0:
         raise UsageError(
-            "--nodes, --reset-nodes and --kmax must be at least 1 and --alpha positive"
+            "--nodes, --reset-nodes, --kmax and --batch must be at least 1 and --alpha positive"
         )
     if args.record and not args.record.endswith(".mcap"):
         raise UsageError(f"--record needs a .mcap file name, got {args.record}")
@@ -267,6 +267,7 @@ def cmd_tree(args: argparse.Namespace) -> int:
     params = TreeParams(
         space=space_for_task(args.task),
         kmax=args.kmax,
+        batch=args.batch,
         alpha=args.alpha,
         seed=args.seed,
         speed_limit=args.speed_limit,
@@ -309,7 +310,7 @@ def cmd_tree(args: argparse.Namespace) -> int:
             # sample: the source itself, on the tree just grown or loaded.
             source = registry.get("reset_source", "rxr_tree").load_factory()(
                 sim, args.task, seed=args.seed, nodes=len(result.tree),
-                reset_nodes=args.reset_nodes, kmax=args.kmax, alpha=args.alpha,
+                reset_nodes=args.reset_nodes, kmax=args.kmax, batch=args.batch, alpha=args.alpha,
                 tree_seed=args.seed, speed_limit=args.speed_limit or 0.0,
                 min_tips=args.min_tips, progress=progress, store=store,
             )  # fmt: skip
@@ -534,6 +535,13 @@ def build_parser() -> argparse.ArgumentParser:
         f"{BUDGETS[DEFAULT_BUDGET].reset_nodes:,})",
     )
     tree.add_argument("--kmax", type=int, default=16, help="actions per expansion (default: 16)")
+    tree.add_argument(
+        "--batch",
+        type=int,
+        default=1,
+        help="expansions drawn together, stepped and held in one call: the width a GPU "
+        "backend needs (default: 1, Alg. 1 as written; another batch grows another tree)",
+    )
     tree.add_argument(
         "--alpha", type=float, default=0.15, help="action noise std, rad (default: 0.15)"
     )

@@ -156,7 +156,9 @@ def build_state_set(
     """``count`` path states that hold a whole episode, drawn with ``draw_seed`` in equal
     shares from ``budget.eval_tree_count`` trees of seeds ``tree_seed``, ``tree_seed + 1``,
     ... sharing ``budget.eval_tree_nodes`` nodes (with the goals)."""
-    params = TreeParams(space=space_for_task(task.name), kmax=budget.kmax, seed=tree_seed)
+    params = TreeParams(
+        space=space_for_task(task.name), kmax=budget.kmax, seed=tree_seed, batch=budget.tree_batch
+    )
     trees = budget.eval_tree_count
     path_share = max(trees, round(EVAL_PATH_SHARE * budget.eval_tree_nodes))
     forest = grow_forest(

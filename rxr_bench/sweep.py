@@ -22,12 +22,12 @@ import sys
 import time
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import MISSING, asdict, dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 from rxr_bench.atomic import write_text
-from rxr_bench.budgets import get_budget, override
+from rxr_bench.budgets import Budget, get_budget, override
 from rxr_bench.envs import parse_task_options
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
@@ -160,6 +160,14 @@ def cell_command(spec: SweepSpec, cell: Cell, directory: Path) -> list[str]:
     ]
 
 
+def recorded_budget(values: dict[str, Any]) -> dict[str, Any]:
+    """A run's recorded budget with the defaults of fields added since it was recorded (an
+    unknown field, from a newer suite, is kept, so the budgets differ)."""
+    known = {f.name: f for f in fields(Budget)}
+    filled = {name: f.default for name, f in known.items() if f.default is not MISSING}
+    return {**filled, **values}
+
+
 def run_cell(spec: SweepSpec, cell: Cell, env: dict[str, str] | None = None) -> CellResult:
     """Carry out one cell in a subprocess: skip, resume or start it, retrying on failure."""
     directory = spec.directory(cell)
@@ -168,7 +176,7 @@ def run_cell(spec: SweepSpec, cell: Cell, env: dict[str, str] | None = None) -> 
     started = time.monotonic()
     if (directory / "config.json").exists():
         held = json.loads((directory / "config.json").read_text())["budget"]
-        if held != spec.budget_values():
+        if recorded_budget(held) != spec.budget_values():
             return CellResult(
                 cell,
                 "failed",

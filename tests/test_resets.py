@@ -65,6 +65,42 @@ def test_rotation_accumulates_along_parent_links(small_tree) -> None:
         assert small_tree.rotation_z[node] == pytest.approx(small_tree.rotation_z[parent] + turn)
 
 
+def test_a_batch_of_expansions_makes_what_single_expansions_on_the_same_tree_make(
+    sim, small_tree
+) -> None:
+    tree = small_tree.truncated(10)
+    grower = Grower(sim, PARAMS)
+    batched = grower.expand_many(tree, np.random.default_rng(7), 4)
+    rng = np.random.default_rng(7)
+    single = [grower.expand(tree, rng) for _ in range(4)]
+    assert [b is None for b in batched] == [s is None for s in single]
+    assert sum(b is not None for b in batched) >= 2
+    for ours, theirs in zip(batched, single, strict=True):
+        if ours is not None:
+            assert ours.keys() == theirs.keys()
+            assert all(np.array_equal(ours[k], theirs[k]) for k in ours)
+
+
+def test_batched_growth_is_valid_deterministic_and_resumes_exactly(sim) -> None:
+    params = TreeParams(space="gait", kmax=8, seed=3, batch=4)
+    assert "batch" not in PARAMS.as_dict()  # batch 1 keeps every existing tree's cache key
+    assert tree_key(tree_identity(sim, params)) != tree_key(tree_identity(sim, PARAMS))
+    grower = Grower(sim, params)
+    whole, _, stats = grower.grow(13)
+    assert 13 <= len(whole) < 13 + params.batch  # batches are never cut short
+    assert stats.attempts % params.batch == 0
+    assert Grower(sim, params).grow(13)[0].same_nodes(whole)
+    part, rng, _ = grower.grow(6)
+    assert grower.grow(13, part, rng)[0].same_nodes(whole)
+    assert StabilityCheck().run(sim, whole.states[1:], early_exit=False).all()
+    readout = sim.readout(whole.states[1:])
+    assert (readout.non_tip_contact == 0).all()
+    assert (readout.tip_contact.sum(axis=-1) >= params.min_tips).all()
+    assert (np.diff(whole.attempts[1:]) > 0).all()
+    with pytest.raises(ValueError, match="need the fast mode"):
+        Grower(sim, params, "literal")
+
+
 def test_tree_cache_loads_resumes_and_regrows_a_corrupt_file(
     sim, small_tree, tmp_path, capsys
 ) -> None:

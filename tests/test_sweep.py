@@ -12,8 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from rxr_bench.budgets import get_budget
 from rxr_bench.cli import main
-from rxr_bench.sweep import SweepSpec, cell_command, parse_seeds
+from rxr_bench.sweep import SweepSpec, cell_command, parse_seeds, recorded_budget
 from tests.conftest import PACKAGES, SCRIPTS, pip_install_target
 
 
@@ -153,3 +154,10 @@ def test_task_options_reach_every_cell_and_bad_ones_stop_the_grid(
     assert main(_sweep(tmp_path, "--task-option", "target_speed=9")) == 2
     assert "target_speed must be within" in capsys.readouterr().err
     assert not (tmp_path / "sweep.json").exists()
+
+
+def test_a_run_recorded_before_a_budget_field_existed_is_the_same_budget() -> None:
+    current = get_budget("small").as_dict()
+    older = {k: v for k, v in current.items() if k != "tree_batch"}
+    assert recorded_budget(older) == current
+    assert recorded_budget({**older, "tree_batch": 16}) != current

@@ -77,7 +77,9 @@ def demonstrations(
     """(observations, labels) from the task's tree paths, and where the trees came from: the
     budget's ``tree_count`` trees (seeds 0, 1, ...), as the ``rxr_tree`` source grows them."""
     budget = context.budget
-    params = TreeParams(space=space_for_task(context.task_name), kmax=budget.kmax)
+    params = TreeParams(
+        space=space_for_task(context.task_name), kmax=budget.kmax, batch=budget.tree_batch
+    )
     trees = grow_forest(
         context.sim, params, context.task_name, budget.tree_nodes, budget.reset_nodes,
         budget.tree_count, progress=context.progress,

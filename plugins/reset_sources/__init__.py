@@ -27,6 +27,7 @@ _TREE_OPTIONS = (
     Option("nodes", int, 100_000, "tree size (paper: 10^5)"),
     Option("reset_nodes", int, 20_000, "nodes taken from the best paths (paper: 2x10^4)"),
     Option("kmax", int, 16, "random actions tried per expansion (K_max)"),
+    Option("batch", int, 1, "expansions drawn together, stepped and held in one call (GPU)"),
     Option("alpha", float, 0.15, "action noise standard deviation (rad)"),
     Option("tree_seed", int, 0, "seed of the tree's growth"),
     Option("speed_limit", float, 0.0, "stricter check: object speed limit after the hold (m/s)"),

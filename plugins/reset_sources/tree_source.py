@@ -29,6 +29,7 @@ class TreeResets(ResetSource):
         nodes: int = 100_000,
         reset_nodes: int = 20_000,
         kmax: int = 16,
+        batch: int = 1,
         alpha: float = 0.15,
         tree_seed: int = 0,
         speed_limit: float = 0.0,
@@ -42,6 +43,7 @@ class TreeResets(ResetSource):
         params = TreeParams(
             space=space_for_task(task),
             kmax=kmax,
+            batch=batch,
             alpha=alpha,
             seed=tree_seed,
             speed_limit=speed_limit if speed_limit > 0 else None,

@@ -116,7 +116,8 @@ def _grow_or_load(
         raise
     finally:
         bar.close()
-    path = store.save(key, identity, tree, rng)
+    path = store.save(key, identity, tree, rng)  # a batched growth's whole last batch
+    tree = tree.truncated(min(nodes, len(tree)))
     return TreeResult(tree, key, path, loaded, len(tree) >= nodes, statistics(tree))
 
 

@@ -60,9 +60,17 @@ class TreeParams:
     earlier work required three (the fewest without torsional friction) and found the
     constraint to change the trees little, so it is an option. With one, a tree accepted
     objects balanced on a single fingertip that merely had not fallen yet."""
+    batch: int = 1
+    """Expansions drawn together against the same tree (``Grower.expand_many``): their
+    ``batch * kmax`` candidates step in one call and are held in one check, the width a
+    GPU backend needs (the paper's 16 x 1024 samples: ``batch=16, kmax=1024``). 1 is Alg.
+    1 as written, one expansion at a time; another batch grows another tree."""
 
     def as_dict(self) -> dict[str, Any]:
-        return asdict(self)
+        values = asdict(self)
+        if self.batch == 1:  # the identity (cache key) of every tree grown before batches
+            del values["batch"]
+        return values
 
 
 @dataclass
@@ -142,6 +150,10 @@ class Grower:
     def __init__(self, sim: Simulator, params: TreeParams, mode: str = "fast") -> None:
         if mode not in self.MODES:
             raise ValueError(f"unknown G-RRT mode {mode!r}; valid: {', '.join(self.MODES)}")
+        if params.batch < 1 or (params.batch > 1 and mode != "fast"):
+            raise ValueError(
+                f"batch {params.batch}: batches of expansions (at least 1) need the fast mode"
+            )
         self.sim, self.params, self.mode = sim, params, mode
         root_quat = sim.object_pose(sim.initial_state())[1]
         self.space: TreeSpace = SPACES[params.space](sim.hand.joint_ranges, root_quat)
@@ -174,12 +186,15 @@ class Grower:
         )
         return sample, actions
 
-    def _candidates(self, tree: Tree, node: int, actions: np.ndarray) -> dict[str, np.ndarray]:
-        """Apply ``actions`` from ``node`` for one control period (batched, or one by one)."""
+    def _candidates(
+        self, tree: Tree, nodes: np.ndarray, actions: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """Apply ``actions`` (K, 15), each from its node of ``nodes`` (K,), for one control
+        period (batched, or one by one)."""
         sim = self.sim
         ranges = sim.hand.joint_ranges
-        targets = np.clip(tree.target[node] + actions, ranges[:, 0], ranges[:, 1])
-        starts = np.repeat(tree.states[node][None], len(actions), axis=0)
+        targets = np.clip(tree.target[nodes] + actions, ranges[:, 0], ranges[:, 1])
+        starts = tree.states[nodes]
         if self.mode == "fast":
             result = sim.step(starts, targets[:, None])
             states, diverged = result.states[:, 0], result.diverged
@@ -190,8 +205,8 @@ class Grower:
             states = np.concatenate([o.states[:, 0] for o in outs])
             diverged = np.concatenate([o.diverged for o in outs])
         readout = sim.readout(states)
-        quat = np.where(diverged[:, None], tree.quat[node], readout.object_quat)
-        rotation = tree.rotation_z[node] + twist_about_z(tree.quat[node], quat)
+        quat = np.where(diverged[:, None], tree.quat[nodes], readout.object_quat)
+        rotation = tree.rotation_z[nodes] + twist_about_z(tree.quat[nodes], quat)
         descriptors = self.space.describe(quat, rotation)
         tips = readout.tip_contact.sum(axis=-1)
         height = np.nan_to_num(readout.object_pos[:, 2], nan=-np.inf)
@@ -234,20 +249,51 @@ class Grower:
                 best, best_distance = k, distance[k]
         return best
 
-    def expand(self, tree: Tree, rng: np.random.Generator) -> dict[str, Any] | None:
-        """One attempt of Alg. 1's main loop; the new node's fields, or None."""
-        sample, actions = self._draw(rng)
-        node = int(np.argmin(self.space.distance(sample, tree.q, tree.descriptors)))
-        cand = self._candidates(tree, node, actions)
-        chosen = self._choose(sample, cand)
-        if chosen is None:
-            return None
+    def _nearest(self, tree: Tree, sample: Sample) -> int:
+        return int(np.argmin(self.space.distance(sample, tree.q, tree.descriptors)))
+
+    def _node(
+        self, tree: Tree, node: int, cand: dict[str, np.ndarray], actions: np.ndarray, chosen: int
+    ) -> dict[str, Any]:
         new = {name: values[chosen] for name, values in cand.items() if name != "valid"}
         new["parent"] = node
         new["action"] = (
             np.clip(tree.target[node] + actions[chosen], *self.sim.hand.joint_ranges.T)
             - tree.target[node]
         )
+        return new
+
+    def expand(self, tree: Tree, rng: np.random.Generator) -> dict[str, Any] | None:
+        """One attempt of Alg. 1's main loop; the new node's fields, or None."""
+        sample, actions = self._draw(rng)
+        node = self._nearest(tree, sample)
+        cand = self._candidates(tree, np.full(len(actions), node), actions)
+        chosen = self._choose(sample, cand)
+        return None if chosen is None else self._node(tree, node, cand, actions, chosen)
+
+    def expand_many(
+        self, tree: Tree, rng: np.random.Generator, count: int
+    ) -> list[dict[str, Any] | None]:
+        """``count`` attempts against the same ``tree``, as ``count`` calls of :meth:`expand`
+        on it would make them (the same draws, in order, and the same choices: the closest
+        stable candidate), with every candidate stepped in one call and every valid one
+        held in one check."""
+        draws = [self._draw(rng) for _ in range(count)]
+        kmax = self.params.kmax
+        parents = [self._nearest(tree, sample) for sample, _ in draws]
+        actions = np.concatenate([a for _, a in draws])
+        cand = self._candidates(tree, np.repeat(parents, kmax), actions)
+        stable = np.zeros(len(actions), dtype=bool)
+        valid = np.flatnonzero(cand["valid"])
+        if len(valid):
+            stable[valid] = self.check.run(self.sim, cand["states"][valid], early_exit=True)
+        new: list[dict[str, Any] | None] = []
+        for i, (sample, own) in enumerate(draws):
+            part = {name: values[i * kmax : (i + 1) * kmax] for name, values in cand.items()}
+            ok = stable[i * kmax : (i + 1) * kmax]
+            distance = self.space.distance(sample, part["q"], part["descriptors"])
+            order = [k for k in np.argsort(distance, kind="stable") if ok[k]]
+            new.append(self._node(tree, parents[i], part, own, int(order[0])) if order else None)
         return new
 
     # -- growth ----------------------------------------------------------------------------
@@ -261,10 +307,14 @@ class Grower:
     ) -> tuple[Tree, np.random.Generator, GrowthStats]:
         """Grow until ``nodes`` nodes (root included), resuming from ``tree`` and ``rng``.
 
-        ``on_progress`` is called after every attempt with the tree so far (views, valid until
-        the next call) and the statistics; growth stops after ``max_attempts`` attempts in
-        all (default 50 per requested node)."""
-        buffer = _Buffer(tree if tree is not None else self.root_tree(), nodes)
+        ``on_progress`` is called after every attempt (every batch of ``params.batch``
+        attempts) with the tree so far (views, valid until the next call) and the
+        statistics; growth stops after ``max_attempts`` attempts in all (default 50 per
+        requested node). Batches are never cut short: the tree may end with up to
+        ``batch - 1`` nodes more than asked, so that a resumed growth continues it exactly
+        (the cache hands callers the first ``nodes``)."""
+        batch = self.params.batch
+        buffer = _Buffer(tree if tree is not None else self.root_tree(), nodes + batch - 1)
         rng = rng if rng is not None else np.random.default_rng(self.params.seed)
         view = buffer.view()
         stats = GrowthStats(
@@ -276,11 +326,17 @@ class Grower:
         limit = max_attempts if max_attempts is not None else 50 * nodes
         started = time.perf_counter() - stats.seconds
         while buffer.count < nodes and stats.attempts < limit:
-            stats.attempts += 1
-            new = self.expand(buffer.view(), rng)
+            if batch == 1:
+                stats.attempts += 1
+                made = [self.expand(buffer.view(), rng)]
+            else:
+                made = self.expand_many(buffer.view(), rng, batch)
+                stats.attempts += batch
             stats.seconds = time.perf_counter() - started
-            if new is not None:
-                new["attempts"] = stats.attempts
+            for offset, new in enumerate(made, start=1 - len(made)):
+                if new is None:
+                    continue
+                new["attempts"] = stats.attempts + offset
                 new["elapsed"] = stats.seconds
                 buffer.append(new)
                 stats.nodes = buffer.count
