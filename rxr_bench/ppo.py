@@ -20,7 +20,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -36,10 +36,14 @@ from torchrl.objectives.value import GAE
 
 from rxr_bench.atomic import write_bytes
 from rxr_bench.checkpoints import read_checkpoint, to_arrays, to_tensors
+from rxr_bench.errors import UsageError
 from rxr_bench.hand import HAND
 from rxr_bench.ppo_config import LR_RANGE, PPOConfig
 from rxr_bench.torch_env import RxrTorchEnv
 from rxr_bench.validation import better
+
+if TYPE_CHECKING:
+    from rxr_bench.envs import EpisodeBatch
 
 logging.getLogger("torchrl").setLevel(logging.WARNING)  # its INFO lines would drown progress
 
@@ -97,12 +101,38 @@ def mlp(inputs: int, hidden: tuple[int, ...], outputs: int) -> nn.Sequential:
     return nn.Sequential(*layers)
 
 
+def symmetry_group(generator: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Every power of a relabelling (``Task.finger_rotation``): (K, obs) indices turning an
+    observation k times and (K, actions) indices turning an action back k times."""
+    observation, action = (np.asarray(g) for g in generator)
+    turns, backs = [np.arange(len(observation))], [np.arange(len(action))]
+    joint = np.arange(len(action))
+    while True:
+        turned, joint = turns[-1][observation], joint[action]
+        if np.array_equal(turned, turns[0]):
+            return np.stack(turns), np.stack(backs)
+        turns.append(turned)
+        backs.append(np.argsort(joint))
+
+
 class GaussianActor(nn.Module):
     """obs -> (loc, scale): a squashed MLP mean in [-1, 1] and a learned state-independent
     std. Actions are drawn from the Gaussian and clipped to the action space by the
-    environment (CleanRL's choice; cheaper than a tanh-transformed distribution)."""
+    environment (CleanRL's choice; cheaper than a tanh-transformed distribution).
 
-    def __init__(self, obs: int, actions: int, config: PPOConfig) -> None:
+    With ``config.finger_symmetry`` and the task's ``symmetry`` (``Task.finger_rotation``)
+    the mean is the network's output averaged over every turn of the hand, each turned back
+    (``mean(s) = 1/K sum_k P^-k f(P^k s)``), and the std is shared by each joint's images, so
+    the policy is exactly equivariant: a state turned by a finger spacing gets the turned
+    action, whatever the weights."""
+
+    def __init__(
+        self,
+        obs: int,
+        actions: int,
+        config: PPOConfig,
+        symmetry: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> None:
         super().__init__()
         self.norm = RunningNorm(obs, config.obs_clip)
         self.net = mlp(obs, config.hidden, actions)
@@ -110,6 +140,14 @@ class GaussianActor(nn.Module):
         if config.final_std > 0:  # scheduled by the trainer (PPOTrainer.schedule_std)
             self.log_std.requires_grad_(False)
         self.limit = config.action_limit
+        self.turns: torch.Tensor | None = None
+        self.backs: torch.Tensor | None = None
+        if config.finger_symmetry:
+            if symmetry is None:
+                raise UsageError("finger_symmetry needs a task whose observation the hand's "
+                                 "rotation relabels (gait); this one has none")  # fmt: skip
+            turns, backs = symmetry_group(symmetry)
+            self.turns, self.backs = torch.from_numpy(turns), torch.from_numpy(backs)
         last = self.net[-1]
         with torch.no_grad():
             last.weight.mul_(config.actor_output_gain)
@@ -117,11 +155,25 @@ class GaussianActor(nn.Module):
 
     def forward(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         loc = self.mean_action(obs)
-        return loc, self.log_std.exp().expand_as(loc)
+        log_std = self.log_std
+        if self.backs is not None:  # each joint's std is its images' mean
+            log_std = log_std[self.backs].mean(0)
+        return loc, log_std.exp().expand_as(loc)
 
     def mean_action(self, obs: torch.Tensor) -> torch.Tensor:
-        """The deterministic action: the squashed mean."""
-        return self.limit * torch.tanh(self.net(self.norm(obs)))
+        """The deterministic action: the squashed mean (symmetrised when asked)."""
+        if self.turns is None or self.backs is None:
+            return self.limit * torch.tanh(self.net(self.norm(obs)))
+        turned = obs[..., self.turns]  # (..., K, obs)
+        out = self.limit * torch.tanh(self.net(self.norm(turned)))  # (..., K, actions)
+        back = torch.gather(out, -1, self.backs.expand(*out.shape[:-2], *self.backs.shape))
+        return back.mean(-2)
+
+    def update_norm(self, obs: torch.Tensor) -> None:
+        """Normalisation statistics from ``obs`` (and every turn of it, when symmetric)."""
+        if self.turns is not None:
+            obs = obs[..., self.turns].reshape(-1, obs.shape[-1])
+        self.norm.update(obs)
 
 
 class GaussianSampler(nn.Module):
@@ -159,8 +211,27 @@ class ActorCritic:
     critic: Critic
 
     @classmethod
-    def create(cls, obs: int, critic_obs: int, actions: int, config: PPOConfig) -> ActorCritic:
-        return cls(GaussianActor(obs, actions, config), Critic(critic_obs, config))
+    def create(
+        cls,
+        obs: int,
+        critic_obs: int,
+        actions: int,
+        config: PPOConfig,
+        symmetry: tuple[np.ndarray, np.ndarray] | None = None,
+    ) -> ActorCritic:
+        return cls(GaussianActor(obs, actions, config, symmetry), Critic(critic_obs, config))
+
+    @classmethod
+    def for_batch(cls, batch: EpisodeBatch, config: PPOConfig) -> ActorCritic:
+        """The networks for ``batch``'s observations, actions and task symmetry."""
+        hand = batch.sim.hand
+        return cls.create(
+            batch.observation_space.shape[0],
+            batch.critic_size,
+            hand.n_joints,
+            config,
+            batch.task.finger_rotation(hand.n_joints, hand.n_fingers),
+        )
 
     def policy_module(self, env: RxrTorchEnv) -> ProbabilisticActor:
         module = TensorDictModule(self.actor, in_keys=["observation"], out_keys=["loc", "scale"])
@@ -478,7 +549,7 @@ class PPOTrainer:
                 self.adapt_learning_rate(float(np.mean(kls)))
         # Normalisation statistics change only between iterations, never under the log-probs
         # the batch was collected with.
-        self.net.actor.norm.update(batch.get("observation"))
+        self.net.actor.update_norm(batch.get("observation"))
         self.net.critic.norm.update(batch.get("critic_observation"))
 
     def adapt_learning_rate(self, kl: float) -> None:

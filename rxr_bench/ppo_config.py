@@ -71,6 +71,12 @@ class PPOConfig:
     push with (HORA penalises torque the same way). Without it, policies park most setpoints
     at their joint limits, where clipping absorbs the exploration noise (10 of 15 at the
     main job's drops, docs/learning.md)."""
+    finger_symmetry: bool = False
+    """The actor exactly equivariant under the hand's 5-fold rotation about the palm axis
+    (``Task.finger_rotation``: fingers relabelled cyclically, an exact symmetry of the
+    physics and the gait reward), by averaging its output over the five turns of the
+    observation. A state another tree grew with finger 2 where the training tree used
+    finger 0 is then the same state to the policy."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
     0.4 (the real hand's 0.6 rad/s) was worse (row D)."""
@@ -104,9 +110,11 @@ def ppo_overrides(pairs: list[str]) -> dict[str, Any]:
                 value: Any = tuple(int(width) for width in text.split(","))
                 if not value or min(value) < 1:
                     raise ValueError(text)
+            elif kinds[key] is bool:
+                value = {"true": True, "1": True, "false": False, "0": False}[text.lower()]
             else:
                 value = kinds[key](text)
-        except ValueError:
+        except (ValueError, KeyError):
             kind = "comma-separated positive widths" if key == "hidden" else kinds[key].__name__
             raise UsageError(f"PPO field {key!r} expects {kind}, got {text!r}") from None
         if key != "hidden" and not _in_range(key, value):

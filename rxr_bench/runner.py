@@ -215,12 +215,7 @@ class Run:
         config = self.config()
         state = self.load_checkpoint() if state is None else state
         batch = EpisodeBatch(task, sim, 1, "down", None)
-        net = ActorCritic.create(
-            batch.observation_space.shape[0],
-            batch.critic_size,
-            sim.hand.n_joints,
-            ppo_config(config["ppo"]),
-        )
+        net = ActorCritic.for_batch(batch, ppo_config(config["ppo"]))
         net.load_state_dict(state["net"])
         return net
 
@@ -332,9 +327,7 @@ class Run:
             batch = EpisodeBatch(task, sim, budget.num_envs, "down", source, request.seed)
             env = RxrTorchEnv(batch, source, seed=request.seed, schedule_steps=budget.train_steps)
             config = ppo_config(self.config()["ppo"])
-            net = ActorCritic.create(
-                batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints, config
-            )
+            net = ActorCritic.for_batch(batch, config)
             trainer = PPOTrainer(
                 env,
                 net,

@@ -146,6 +146,24 @@ class Task(ABC):
     def critic_size(self, n_joints: int, n_tips: int) -> int:
         return self.policy_size(n_joints, n_tips) + 13 + 3 * n_tips
 
+    def finger_rotation(self, n_joints: int, n_tips: int) -> tuple[np.ndarray, np.ndarray] | None:
+        """The hand's rotational symmetry in this task's policy observation, or None.
+
+        Turning the whole scene by one finger spacing (2 pi / n_tips) about the palm's z axis,
+        gravity's axis, maps the hand onto itself with finger i's joints and fingertip in
+        finger i + 1's place, and changes nothing the gait reward measures (rotation about
+        z, speeds, drift, contact counts). Returned as index arrays of that relabelling:
+        ``obs[..., o]`` is the observation of the turned scene and ``action[..., a]`` the
+        turned action. None when the observation holds what the turn changes otherwise
+        (an orientation or goal quaternion)."""
+        if self.includes_orientation or self.includes_goal or n_joints % n_tips:
+            return None
+        per = n_joints // n_tips
+        joints = np.roll(np.arange(n_joints).reshape(n_tips, per), 1, axis=0).ravel()
+        tips = np.roll(np.arange(n_tips), 1)
+        observation = np.concatenate([joints, n_joints + joints, 2 * n_joints + tips])
+        return observation, joints
+
     def policy_bounds(self, joint_ranges: np.ndarray, n_tips: int) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of the policy observation: joints within +-pi (their
         limits are soft under contact), setpoints within the joint ranges, contacts 0/1,

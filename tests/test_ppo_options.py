@@ -114,3 +114,75 @@ def test_a_final_std_schedules_the_action_noise_instead_of_learning_it(
         assert torch.allclose(std, torch.full_like(std, 0.05))
     else:
         assert not torch.allclose(std, torch.full_like(std, 0.5))
+
+
+def turn_state(sim, state, turns: int = 1):
+    """``state`` with the whole scene turned ``turns`` finger spacings about the palm's z
+    axis: finger i's joints and controllers in finger i + 1's place, the object's position,
+    orientation and linear velocity turned (its angular velocity is in its own frame)."""
+    import numpy as np
+
+    from rxr_bench.rotations import quat_multiply
+
+    out = state.copy()
+    angle = 2 * np.pi * turns / sim.hand.n_fingers
+    c, s = np.cos(angle), np.sin(angle)
+    rz = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    joints = np.roll(np.arange(15).reshape(5, 3), turns, axis=0).ravel()
+    qpos, qvel = sim._qpos.start, sim._qvel.start
+    for start in (qpos, qvel, sim._setpoint.start, sim._target.start):
+        out[start : start + 15] = state[start : start + 15][joints]
+    out[qpos + 15 : qpos + 18] = rz @ state[qpos + 15 : qpos + 18]
+    half = np.array([np.cos(angle / 2), 0.0, 0.0, np.sin(angle / 2)])
+    out[qpos + 18 : qpos + 22] = quat_multiply(half, state[qpos + 18 : qpos + 22])
+    out[qvel + 15 : qvel + 18] = rz @ state[qvel + 15 : qvel + 18]
+    return out
+
+
+def test_the_finger_rotation_is_a_symmetry_of_the_real_physics_and_the_gait_reward() -> None:
+    """The scene turned by one finger spacing, stepped with the relabelled actions, stays
+    the turned scene: the observations relabel as ``Task.finger_rotation`` says and the
+    rewards are the same."""
+    import numpy as np
+
+    task, sim = build_parts("gait", "cube", "mujoco", "down", None, None)
+    observation, action = task.finger_rotation(15, 5)
+    start = sim.initial_state()
+    batch = EpisodeBatch(task, sim, 2, "down", None)
+    batch.reset(
+        np.arange(2), np.random.default_rng(0), states=np.stack([start, turn_state(sim, start)])
+    )
+    before = batch.observe()
+    assert np.abs(before[1] - before[0][observation]).max() < 1e-9
+    actions = np.random.default_rng(1).uniform(-0.3, 0.3, 15)
+    for _ in range(10):
+        rewards, _ = batch.step(np.stack([actions, actions[action]]))
+        assert rewards[1] == pytest.approx(rewards[0], abs=1e-4)
+    after = batch.observe()
+    assert np.abs(after[1] - after[0][observation]).max() < 1e-4
+    assert np.abs(after[0] - before[0]).max() > 0.05  # the hand moved
+
+
+def test_the_symmetric_actor_is_equivariant_and_the_plain_one_is_not() -> None:
+    import numpy as np
+
+    from rxr_bench.envs import load_task
+
+    observation, action = load_task("gait").finger_rotation(15, 5)
+    obs = torch.randn(64, 35) * 2
+    turned = obs[:, torch.from_numpy(observation)]
+    for symmetric in (True, False):
+        config = PPOConfig(actor_output_gain=1.0, finger_symmetry=symmetric)
+        actor = GaussianActor(35, 15, config, (observation, action))
+        actor.update_norm(obs)
+        with torch.no_grad():
+            expected = actor.mean_action(obs)[:, torch.from_numpy(action)]
+            error = (actor.mean_action(turned) - expected).abs().max().item()
+        assert (error < 1e-5) if symmetric else (error > 1e-2), (symmetric, error)
+    symmetric = GaussianActor(35, 15, PPOConfig(finger_symmetry=True), (observation, action))
+    with torch.no_grad():
+        symmetric.log_std.copy_(torch.linspace(-2.0, 0.0, 15))
+    std = symmetric(obs)[1][0].detach().numpy()
+    assert np.allclose(std, std[np.asarray(action)])  # one std per joint and its images
+    with pytest.raises(Exception, match="finger_symmetry needs a task"):
+        GaussianActor(35, 15, PPOConfig(finger_symmetry=True))

@@ -157,7 +157,7 @@ def main() -> None:
     batch = envs.EpisodeBatch(task, sim, 16, "down", source, args.seed)
     env = RxrTorchEnv(batch, source, seed=args.seed, schedule_steps=args.steps)
     config = ppo_config(overrides)
-    net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
+    net = ActorCritic.for_batch(batch, config)
     checkpoint = Path(tempfile.mkdtemp()) / "checkpoint.pt"
     trainer = PPOTrainer(env, net, config, args.steps, 128, 4, 1024, args.seed, checkpoint)
     started = time.time()

@@ -183,7 +183,7 @@ def clone(
     held = order[: max(1, len(order) // HELD_OUT)]
     train = order[len(held) :] if len(order) > len(held) else held
     obs, target = torch.from_numpy(observations), torch.from_numpy(labels)
-    actor.norm.update(obs[train])
+    actor.update_norm(obs[train])
     train_obs, train_target = obs[train], target[train]
     held_obs, held_target = obs[held], target[held]
     train_before = squared_error(actor.mean_action, train_obs, train_target)
