@@ -401,6 +401,7 @@ def test_run_usage_errors_exit_2(cli_inline: CliRunner, tmp_path: Path) -> None:
         ("gamma=1.5", "PPO field 'gamma' must be finite, above 0 and at most 1"),
         ("init_std=x", "PPO field 'init_std' expects float, got 'x'"),
         ("hidden=256,0", "PPO field 'hidden' expects comma-separated positive widths"),
+        ("finger_symmetry=maybe", "PPO field 'finger_symmetry' expects bool, got 'maybe'"),
     ]:
         bad_ppo = cli(*base, "--ppo", pair)
         assert bad_ppo.returncode == 2 and message in bad_ppo.stderr, bad_ppo.stderr
@@ -416,6 +417,8 @@ def test_ppo_overrides_are_recorded_and_used(tmp_path: Path) -> None:
 
     overrides = ppo_overrides(["hidden=64,32", "init_std=0.3", "gamma=0.99"])
     assert overrides == {"hidden": (64, 32), "init_std": 0.3}  # gamma is the default
+    assert ppo_overrides(["finger_symmetry=true"]) == {"finger_symmetry": True}
+    assert ppo_overrides(["finger_symmetry=0"]) == {}
     request = RunRequest(method="fi", task="gait", object="cube", ppo=overrides)
     budget = override(get_budget("smoke"), ["train_steps=512"])
     run = Run.create(resolve_run(get_registry(), request), budget, tmp_path / "r",

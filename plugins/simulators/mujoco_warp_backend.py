@@ -43,9 +43,8 @@ from rxr_bench.simulator import PhysicsParams, StepResult
 from rxr_bench_plugins.simulators.mujoco_model import SENSOR_OFF, MjcfSimulator
 
 wp.config.log_level = wp.LOG_WARNING  # no line per compiled kernel module
-DATA_CACHE = 4
-"""Device data kept for this many batch sizes (the tree, the environment and its readouts
-each step their own)."""
+DATA_CACHE = 6
+"""Device data kept for this many world counts (powers of two: see :func:`worlds_for`)."""
 FATAL_OVERFLOW = int(
     mjw.OverflowType.NEFC
     | mjw.OverflowType.NJMAX_NNZ
@@ -54,6 +53,22 @@ FATAL_OVERFLOW = int(
     | mjw.OverflowType.CCD
 )
 """Overflows that drop contacts or constraint rows, so the world's physics is wrong."""
+
+
+def worlds_for(batch: int) -> int:
+    """Worlds a batch of ``batch`` states runs in: the next power of two, so the batch sizes
+    a run steps (the G-RRT's holds vary with its valid candidates) share a few device data
+    allocations. Padding worlds repeat the first state; worlds never interact."""
+    return 1 << max(0, batch - 1).bit_length()
+
+
+def padded(values: np.ndarray, worlds: int, axis: int = 0) -> np.ndarray:
+    """``values`` with its ``axis`` filled to ``worlds`` by repeating its first entry."""
+    extra = worlds - values.shape[axis]
+    if extra == 0:
+        return values
+    first = np.take(values, [0], axis=axis)
+    return np.concatenate([values, np.repeat(first, extra, axis=axis)], axis=axis)
 
 
 def resolve_device(name: str) -> Any:
@@ -128,7 +143,7 @@ class MujocoWarpSimulator(MjcfSimulator):
             model.actuator_forcerange.assign(forcerange)
 
     def _data(self, batch: int) -> Any:
-        """Device data for ``batch`` worlds (cached for the last DATA_CACHE sizes)."""
+        """Device data for ``batch`` worlds (cached for the last DATA_CACHE counts)."""
         data = self._datas.pop(batch, None)
         if data is None:
             with wp.ScopedDevice(self.device):
@@ -154,9 +169,10 @@ class MujocoWarpSimulator(MjcfSimulator):
         data.xfrc_applied.zero_()
         data.overflow.zero_()
 
-    def _count_overflows(self, data: Any) -> np.ndarray:
-        """True for worlds whose physics is wrong; every overflow counted by kind."""
-        flags = data.overflow.numpy()
+    def _count_overflows(self, data: Any, asked: int) -> np.ndarray:
+        """True for the first ``asked`` worlds whose physics is wrong; their every overflow
+        counted by kind (padding worlds are not counted)."""
+        flags = data.overflow.numpy()[:asked]
         for kind in mjw.OverflowType:
             hits = int(np.count_nonzero(flags & int(kind)))
             if hits:
@@ -170,21 +186,23 @@ class MujocoWarpSimulator(MjcfSimulator):
         record_substeps: bool,
         forces: np.ndarray | None,
     ) -> StepResult:
-        batch, periods, _ = targets.shape
+        asked, periods, _ = targets.shape
         n = self.hand.substeps
         nq, nv, nj = self.model.nq, self.model.nv, self.hand.n_joints
         profile = self._profile(states, targets)
+        batch = worlds_for(asked)
         control = np.ascontiguousarray(
-            (profile + self._offsets).transpose(1, 2, 0, 3), dtype=np.float32
-        )  # (T, n, B, 15): one physics step's controls are contiguous
+            padded((profile + self._offsets).transpose(1, 2, 0, 3), batch, axis=2),
+            dtype=np.float32,
+        )  # (T, n, worlds, 15): one physics step's controls are contiguous
         with wp.ScopedDevice(self.device):
             data = self._data(batch)
-            self._load(data, states, control[0, 0])
+            self._load(data, padded(states, batch), control[0, 0])
             controls = wp.array(control.ravel(), dtype=float)
             pushes = None
             if forces is not None:
                 xfrc = np.zeros((periods, batch, self.model.nbody, 6), dtype=np.float32)
-                xfrc[:, :, self._object_body, :3] = forces.transpose(1, 0, 2)
+                xfrc[:, :asked, self._object_body, :3] = forces.transpose(1, 0, 2)
                 pushes = wp.array(xfrc.reshape(-1, 6), dtype=wp.spatial_vector)
             kept = periods * n if record_substeps else periods
             qpos_out = wp.empty(kept * batch * nq, dtype=float)
@@ -203,10 +221,11 @@ class MujocoWarpSimulator(MjcfSimulator):
                 if not record_substeps:
                     wp.copy(qpos_out, data.qpos, dest_offset=t * per_qpos, count=per_qpos)
                 wp.copy(qvel_out, data.qvel, dest_offset=t * batch * nv, count=batch * nv)
-            qpos = qpos_out.numpy().astype(float).reshape(kept, batch, nq).transpose(1, 0, 2)
-            qvel = qvel_out.numpy().astype(float).reshape(periods, batch, nv).transpose(1, 0, 2)
-            broken = self._count_overflows(data)
-        boundary = np.empty((batch, periods, self.n_full))
+            qpos = qpos_out.numpy().astype(float).reshape(kept, batch, nq)[:, :asked]
+            qvel = qvel_out.numpy().astype(float).reshape(periods, batch, nv)[:, :asked]
+            qpos, qvel = qpos.transpose(1, 0, 2), qvel.transpose(1, 0, 2)
+            broken = self._count_overflows(data, asked)
+        boundary = np.empty((asked, periods, self.n_full))
         boundary[..., 0] = states[:, :1] + self.hand.physics_dt * n * np.arange(1, periods + 1)
         boundary[..., self._qpos] = qpos[:, n - 1 :: n] if record_substeps else qpos
         boundary[..., self._qvel] = qvel
@@ -215,11 +234,12 @@ class MujocoWarpSimulator(MjcfSimulator):
 
     def _sensors(self, states: np.ndarray) -> np.ndarray:
         """Sensor values of B finite states: one forward pass of the sensing model."""
-        batch = len(states)
-        if batch == 0:
+        asked = len(states)
+        if asked == 0:
             return np.empty((0, self.model.nsensordata))
+        states = padded(states, worlds_for(asked))
         with wp.ScopedDevice(self.device):
-            data = self._data(batch)
+            data = self._data(len(states))
             self._load(data, states, states[:, self._setpoint] + self._offsets)
             mjw.forward(self._read_model, data)
-            return data.sensordata.numpy().astype(float)
+            return data.sensordata.numpy().astype(float)[:asked]
