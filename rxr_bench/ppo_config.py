@@ -76,7 +76,9 @@ class PPOConfig:
     (``Task.finger_rotation``: fingers relabelled cyclically, an exact symmetry of the
     physics and the gait reward), by averaging its output over the five turns of the
     observation. A state another tree grew with finger 2 where the training tree used
-    finger 0 is then the same state to the policy."""
+    finger 0 is then the same state to the policy. Off: the main job with it, seeds 0-2,
+    -8.12 / -4.49 / -14.59 with drops 0.41 / 0.31 / 0.69 and 1.3 rad per episode, against
+    -10.49 / -10.22 / -12.69, drops 0.34 / 0.22 / 0.41, 0.57 rad (docs/learning.md row Z3)."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
     0.4 (the real hand's 0.6 rad/s) was worse (row D)."""

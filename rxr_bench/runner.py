@@ -306,6 +306,7 @@ class Run:
             self.write_evaluation(evaluation)
             return self._summary(request, budget, evaluation, 0, 0.0, None)
         sim = self._simulator(request)
+        write_json(self.directory / "simulator.json", sim.describe())
         try:
             task = load_task(request.task, request.task_options)
             self._stage("resets")

@@ -18,6 +18,7 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -194,6 +195,11 @@ class Simulator(ABC):
     @abstractmethod
     def object_inertia(self) -> tuple[float, np.ndarray]:
         """The engine's object mass (kg) and 3x3 inertia about its COM in the object frame."""
+
+    def describe(self) -> dict[str, Any]:
+        """What a run records of the engine it trained on (``simulator.json``): its name and
+        whatever else sets its numerics (a GPU backend's device and library versions)."""
+        return {"name": self.name}
 
     @property
     def parallel_width(self) -> int:

@@ -97,6 +97,7 @@ def test_every_method_completes_the_smoke_budget_on_mujoco(
     _check_run_dir(run.directory)
     uses_tree = method in ("rxr", "rxr_ipt")
     assert (run.directory / "tree.json").exists() == uses_tree
+    assert json.loads((run.directory / "simulator.json").read_text()) == {"name": "mujoco"}
     if method.endswith("ipt"):
         figures = json.loads((run.directory / "pretraining.json").read_text())
         assert figures["bc_heldout_after"] <= figures["bc_heldout_before"]

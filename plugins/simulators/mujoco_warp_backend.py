@@ -30,6 +30,7 @@ copies (``benchmarks/gpu/``).
 from __future__ import annotations
 
 from collections import Counter, OrderedDict
+from importlib.metadata import version
 from typing import Any
 
 import mujoco_warp as mjw
@@ -115,6 +116,17 @@ class MujocoWarpSimulator(MjcfSimulator):
         self._datas: OrderedDict[int, Any] = OrderedDict()
         self._warnings: Counter[str] = Counter()
         self._sync_device_model()
+
+    def describe(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "device": str(self.device),
+            "device_name": str(getattr(self.device, "name", self.device)),
+            "warp": wp.__version__,
+            "mujoco_warp": version("mujoco-warp"),
+            "nconmax": self.nconmax,
+            "njmax": self.njmax,
+        }
 
     @property
     def parallel_width(self) -> int:
