@@ -22,9 +22,9 @@ engine, so a state from one backend continues in the other. What differs:
   ``njmax``). A world that overflows them is reported as diverged (its physics would be
   wrong) and counted in :meth:`warning_counts`, never passed off as valid.
 
-On the CPU device each physics step costs ~10 ms of kernel launches whatever the batch, so
-the CPU engine is 10-50x faster there; this backend pays off on a GPU with thousands of
-copies (``benchmarks/gpu/``).
+On the CPU device each physics step costs ~10 ms of kernel launches whatever the batch
+(0.3-1.4k physics steps/s at 8-32 worlds on 2 cores, against the CPU engine's 37-66k); this
+backend pays off on a GPU with thousands of copies (``benchmarks/gpu_speed.py``).
 """
 
 from __future__ import annotations
