@@ -102,7 +102,7 @@ BAD_INPUTS = {
     ),
     "tree --nodes 0": (
         ("tree", "--object", "cube", "--nodes", "0"), 2,
-        "rxr-bench tree: error: --nodes, --reset-nodes and --kmax must be at least 1",
+        "rxr-bench tree: error: --nodes, --reset-nodes, --kmax and --batch must be at least 1",
     ),
     "a negative --alpha": (
         ("tree", "--object", "cube", "--alpha", "-1"), 2, "and --alpha positive",

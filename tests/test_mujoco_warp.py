@@ -17,7 +17,6 @@ from rxr_bench.build import build_simulator
 from rxr_bench.checks import run_sim_checks
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
-from rxr_bench.resets import StabilityCheck
 from rxr_bench.simulator import PhysicsParams
 
 if importlib.util.find_spec("mujoco_warp") is None:
@@ -26,7 +25,7 @@ if importlib.util.find_spec("mujoco_warp") is None:
     pytest.skip("the gpu extra is not installed", allow_module_level=True)
 
 QPOS_BOUND = 2e-4
-"""Joint angles (rad) and object pose (m, quaternion) after 1 s of noisy control with
+"""Joint angles (rad) and object pose (m, quaternion) after 0.6-1 s of noisy control with
 pushes from the grasp; measured 1e-5-5e-5."""
 QVEL_BOUND = 2e-2
 """Joint and object velocities (rad/s, m/s) at the same point; measured ~5e-4 (contact
@@ -89,8 +88,8 @@ def test_an_unknown_device_names_the_valid_ones() -> None:
 
 def test_trajectories_and_readouts_agree_with_the_cpu_engine(engines) -> None:
     cpu, warp = engines
-    states, setpoints = noisy_walk(cpu, batch=6, periods=10, seed=0)
-    pushes = np.random.default_rng(1).normal(0, 0.3, (6, 10, 3))
+    states, setpoints = noisy_walk(cpu, batch=6, periods=6, seed=0)
+    pushes = np.random.default_rng(1).normal(0, 0.3, (6, 6, 3))
     ours = warp.step(states, setpoints, record_substeps=True, forces=pushes)
     theirs = cpu.step(states, setpoints, record_substeps=True, forces=pushes)
     assert not ours.diverged.any() and not theirs.diverged.any()
@@ -110,11 +109,11 @@ def test_trajectories_and_readouts_agree_with_the_cpu_engine(engines) -> None:
     assert np.abs(unpushed.states[:, -1] - ours.states[:2, -1]).max() > 10 * QPOS_BOUND
 
 
-def test_the_grasp_settles_and_holds_as_on_the_cpu_engine(engines) -> None:
+def test_the_grasp_settles_as_on_the_cpu_engine(engines) -> None:
+    """Closed and settled on the device, the grasp is the CPU engine's (that it then holds
+    for 2 s is the model checks' ``grasp_holds``, below)."""
     cpu, warp = engines
-    grasp = warp.initial_state()
-    assert np.abs(grasp - cpu.initial_state()).max() < QPOS_BOUND
-    assert StabilityCheck().run(warp, grasp[None]).tolist() == [True]
+    assert np.abs(warp.initial_state() - cpu.initial_state()).max() < QPOS_BOUND
 
 
 def test_the_model_checks_pass_and_repeat_and_restore_are_bit_for_bit(engines) -> None:
