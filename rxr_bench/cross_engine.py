@@ -36,8 +36,9 @@ def evaluate_on_simulator(
     from rxr_bench.budgets import Budget
     from rxr_bench.build import build_simulator
     from rxr_bench.envs import load_task
+    from rxr_bench.ppo import torch_threads
     from rxr_bench.resolve import RunRequest, resolve_run
-    from rxr_bench.runner import Run, evaluate_policy, git_commit, write_json
+    from rxr_bench.runner import RUN_TORCH_THREADS, Run, evaluate_policy, git_commit, write_json
 
     run = Run(run_dir, progress=progress, log=False)
     config = run.config()
@@ -55,11 +56,12 @@ def evaluate_on_simulator(
     task = load_task(request.task, request.task_options)
     sim = build_simulator(registry, simulator, request.object)
     try:
-        policy, steps = run.policy(task, sim)  # observations are engine-independent
-        evaluation = evaluate_policy(
-            policy, task, sim, other, budget, progress, record,
-            {**config, "engine": simulator}, only=protocol,
-        )  # fmt: skip
+        with torch_threads(RUN_TORCH_THREADS):
+            policy, steps = run.policy(task, sim)  # observations are engine-independent
+            evaluation = evaluate_policy(
+                policy, task, sim, other, budget, progress, record,
+                {**config, "engine": simulator}, only=protocol,
+            )  # fmt: skip
     finally:
         sim.close()
     stored = {

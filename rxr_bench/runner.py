@@ -46,7 +46,7 @@ from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.errors import RxrBenchError, UsageError
 from rxr_bench.evalset import VALIDATION, build_eval_set
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic
+from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic, torch_threads
 from rxr_bench.ppo_config import ppo_config
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
@@ -69,6 +69,11 @@ CURVE_FIELDS = (
 )
 VALIDATION_FIELDS = ("steps", "mean_return", "drop_rate", "mean_rotation_z")
 SIM_THREADS = 2
+RUN_TORCH_THREADS = 1
+"""torch threads while a run collects and evaluates (the simulator's pool has the cores; PPO
+updates take ``ppo.LEARNING_THREADS``). Set for the run and restored after it, so a run
+started in-process leaves the caller's torch as it found it: the thread count changes float
+summation order, and with it every number a run computes."""
 
 
 def git_commit() -> str:
@@ -199,8 +204,7 @@ class Run:
         write_json(self.directory / "evaluation.json", evaluation)
 
     def _simulator(self, request: RunRequest):
-        """The run's simulator, with torch on one thread as training and evaluation use it."""
-        torch.set_num_threads(1)
+        """The run's simulator (MuJoCo with the run's ``--threads``)."""
         options = {"nthread": self.threads} if request.simulator == "mujoco" else None
         return build_simulator(get_registry(), request.simulator, request.object, options=options)
 
@@ -239,6 +243,10 @@ class Run:
     def evaluate_checkpoint(self, record: Path | None = None) -> dict[str, Any]:
         """Evaluate the run's latest checkpoint, or its reference policy (as ``rxr-bench
         evaluate`` does), recording the episodes to ``record`` (MCAP) when given."""
+        with torch_threads(RUN_TORCH_THREADS):
+            return self._evaluate_checkpoint(record)
+
+    def _evaluate_checkpoint(self, record: Path | None) -> dict[str, Any]:
         config = self.config()
         request = RunRequest(**config["request"])
         budget = Budget(**config["budget"])
@@ -275,7 +283,7 @@ class Run:
                 fcntl.flock(handle, fcntl.LOCK_UN)
 
     def execute(self) -> dict[str, Any]:
-        with self.exclusive():
+        with self.exclusive(), torch_threads(RUN_TORCH_THREADS):
             return self._execute()
 
     def _execute(self) -> dict[str, Any]:

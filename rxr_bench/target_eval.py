@@ -41,7 +41,8 @@ def evaluate_on_target(
     log: bool = True,
 ) -> dict[str, Any]:
     """Run the protocol on the target and store it beside the run; returns what was stored."""
-    from rxr_bench.runner import Run, git_commit, write_json
+    from rxr_bench.ppo import torch_threads
+    from rxr_bench.runner import RUN_TORCH_THREADS, Run, git_commit, write_json
 
     if protocol not in TARGET_PROTOCOLS:
         raise UsageError(
@@ -120,7 +121,8 @@ def evaluate_on_target(
             )
 
     path.parent.mkdir(parents=True, exist_ok=True)
-    run_trials(target, policy, task, trials, trial_seconds, on_trial)
+    with torch_threads(RUN_TORCH_THREADS):
+        run_trials(target, policy, task, trials, trial_seconds, on_trial)
     record["metrics"] = summarise_trials(done)
     record["complete"] = True
     write_json(path, record)

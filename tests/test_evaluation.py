@@ -226,21 +226,28 @@ def test_reference_methods_train_nothing_and_are_evaluated_like_any_method(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """``hold`` and ``random`` runs complete with an evaluation.json on the same evaluation
-    set as the methods; ``evaluate`` reproduces them; hold's returns are zero actions'."""
+    set as the methods; ``evaluate`` reproduces them; hold's returns are zero actions'.
+    Running and evaluating in-process leave the caller's torch thread count as it was."""
     monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path / "cache"))
     budget = get_budget("smoke")
     evaluations = {}
-    for method in ("hold", "random"):
-        request = RunRequest(method=method, task="gait", object="cube", seed=1)
-        resolved = resolve_run(get_registry(), request)
-        assert resolved.reset_source is None and resolved.pretraining is None
-        run = Run.create(resolved, budget, tmp_path / method, progress=False, log=False)
-        summary = run.execute()
-        assert summary["train_steps_done"] == 0 and not run.checkpoint.exists()
-        evaluations[method] = json.loads((tmp_path / method / "evaluation.json").read_text())
-        capsys.readouterr()
-        assert main(["evaluate", str(tmp_path / method), "--json"]) == 0
-        assert json.loads(capsys.readouterr().out) == evaluations[method]
+    callers = torch.get_num_threads()
+    torch.set_num_threads(2)  # not the one thread runs use
+    try:
+        for method in ("hold", "random"):
+            request = RunRequest(method=method, task="gait", object="cube", seed=1)
+            resolved = resolve_run(get_registry(), request)
+            assert resolved.reset_source is None and resolved.pretraining is None
+            run = Run.create(resolved, budget, tmp_path / method, progress=False, log=False)
+            summary = run.execute()
+            assert summary["train_steps_done"] == 0 and not run.checkpoint.exists()
+            evaluations[method] = json.loads((tmp_path / method / "evaluation.json").read_text())
+            capsys.readouterr()
+            assert main(["evaluate", str(tmp_path / method), "--json"]) == 0
+            assert json.loads(capsys.readouterr().out) == evaluations[method]
+            assert torch.get_num_threads() == 2  # as the caller left it
+    finally:
+        torch.set_num_threads(callers)
     hold, random = evaluations["hold"], evaluations["random"]
     assert hold["eval_set"] == random["eval_set"]
     sim = build_simulator(get_registry(), "mujoco", "cube")
