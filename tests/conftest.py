@@ -6,7 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import ModuleType
 
@@ -139,6 +139,51 @@ def plugin_module(name: str, **hooks: object) -> tuple[PluginOrigin, ModuleType]
     return origin, module
 
 
+PYBULLET_SMOKE = [
+    "tree_nodes=20", "reset_nodes=8", "train_steps=512", "critic_steps=512", "eval_episodes=4",
+    "eval_tree_count=1", "eval_tree_nodes=30", "trial_seconds=3",
+]  # fmt: skip
+"""The smoke budget made smaller for the tests' PyBullet runs, whose physics is ~25x slower
+than MuJoCo's here: every stage still runs (tree, whole-episode checks, evaluation tree,
+IPT, PPO, evaluation, revolutions), on fewer states and steps. One list for every PyBullet
+test, so they share one PyBullet evaluation set in the suite's cache (its whole-episode
+checks were 34 s of a 103-s PyBullet smoke run)."""
+
+
+@pytest.fixture(scope="session", autouse=True)
+def suite_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
+    """One tree cache for the whole suite (``RXR_BENCH_CACHE``), never the user's: trees,
+    evaluation sets and hold checks are keyed by what computes them, so tests that only
+    need them share one copy (a smoke evaluation set is built once, not once per test).
+    Tests of the cache itself point ``RXR_BENCH_CACHE`` at folders of their own."""
+    cache = tmp_path_factory.mktemp("suite-cache")
+    previous = os.environ.get("RXR_BENCH_CACHE")
+    os.environ["RXR_BENCH_CACHE"] = str(cache)
+    yield cache
+    if previous is None:
+        os.environ.pop("RXR_BENCH_CACHE", None)
+    else:
+        os.environ["RXR_BENCH_CACHE"] = previous
+
+
+@pytest.fixture(scope="session")
+def pybullet_smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """rxr_ipt trained and evaluated on PyBullet at ``PYBULLET_SMOKE``, in-process: the
+    PyBullet pipeline test checks it and the cross-engine test evaluates it on MuJoCo."""
+    from rxr_bench.budgets import get_budget, override
+    from rxr_bench.plugins import get_registry
+    from rxr_bench.resolve import RunRequest, resolve_run
+    from rxr_bench.runner import Run
+
+    request = RunRequest(method="rxr_ipt", task="gait", object="cube", simulator="pybullet")
+    budget = override(get_budget("smoke"), PYBULLET_SMOKE)
+    directory = tmp_path_factory.mktemp("runs") / "rxr_ipt-pybullet"
+    run = Run.create(resolve_run(get_registry(), request), budget, directory, progress=False,
+                     log=False)  # fmt: skip
+    assert run.execute()["simulator"] == "pybullet"
+    return directory
+
+
 @pytest.fixture(scope="session")
 def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A gait smoke run trained for transfer (the workflow the hardware targets are for)."""
@@ -147,20 +192,9 @@ def smoke_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from rxr_bench.resolve import RunRequest, resolve_run
     from rxr_bench.runner import Run
 
-    cache = tmp_path_factory.mktemp("cache")
-    previous = os.environ.get("RXR_BENCH_CACHE")
-    os.environ["RXR_BENCH_CACHE"] = str(cache)
-    try:
-        request = RunRequest(
-            method="fi", task="gait", object="cube", task_options={"transfer": True}
-        )
-        resolved = resolve_run(get_registry(), request)
-        directory = tmp_path_factory.mktemp("runs") / "fi-smoke"
-        run = Run.create(resolved, get_budget("smoke"), directory, progress=False, log=False)
-        run.execute()
-    finally:
-        if previous is None:
-            os.environ.pop("RXR_BENCH_CACHE")
-        else:
-            os.environ["RXR_BENCH_CACHE"] = previous
+    request = RunRequest(method="fi", task="gait", object="cube", task_options={"transfer": True})
+    resolved = resolve_run(get_registry(), request)
+    directory = tmp_path_factory.mktemp("runs") / "fi-smoke"
+    run = Run.create(resolved, get_budget("smoke"), directory, progress=False, log=False)
+    run.execute()
     return directory

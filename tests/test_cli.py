@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
@@ -157,7 +156,6 @@ def hold_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
         [str(SCRIPTS / "rxr-bench"), "run", "--method", "hold", "--task", "gait", "--object",
          "cube", "--budget", "smoke", "--out", str(out), "--no-progress"],
         capture_output=True, text=True, timeout=300,
-        env={**os.environ, "RXR_BENCH_CACHE": str(root / "cache")},
     )  # fmt: skip
     assert result.returncode == 0, result.stderr
     return out

@@ -1,11 +1,11 @@
-"""The two engines side by side: the same actions from the same grasp, and a MuJoCo-trained
-policy evaluated on PyBullet's version of the evaluation set, read into the leaderboard."""
+"""The two engines side by side: the same actions from the same grasp, and a policy trained
+on one engine evaluated on the other's version of the evaluation set, read into the
+leaderboard."""
 
 from __future__ import annotations
 
 import json
-import os
-import subprocess
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -13,7 +13,7 @@ import pytest
 
 from rxr_bench.envs import BatchedTaskEnv
 from rxr_bench.task import quat_angle
-from tests.conftest import SCRIPTS, CliRunner
+from tests.conftest import CliRunner
 
 SAME_ACTIONS_BOUNDS = {
     # measured at this commit over 1 s (10 control periods): hold 1.1 mm / 0.4 deg,
@@ -68,41 +68,35 @@ def test_the_same_actions_from_the_same_grasp_part_the_engines_by_a_bounded_amou
     assert apart.max() > 0.0  # two engines, not one twice
 
 
-def test_a_mujoco_run_evaluated_on_pybullet_gets_its_own_leaderboard_columns(
-    cli: CliRunner, tmp_path: Path
+def test_a_run_evaluated_on_the_other_engine_gets_its_own_leaderboard_columns(
+    cli: CliRunner, pybullet_smoke_run: Path, tmp_path: Path
 ) -> None:
-    env = {"RXR_BENCH_CACHE": str(tmp_path / "cache")}
-    out = tmp_path / "runs" / "hold"
-    made = subprocess.run(
-        [str(SCRIPTS / "rxr-bench"), "run", "--method", "hold", "--task", "gait", "--object",
-         "cube", "--budget", "smoke", "--set", "eval_episodes=2", "--set",
-         "eval_tree_nodes=20", "--out", str(out), "--no-progress"],
-        capture_output=True, text=True, timeout=300, env={**os.environ, **env},
-    )  # fmt: skip
-    assert made.returncode == 0, made.stderr
-    result = cli("evaluate", str(out), "--simulator", "pybullet", "--protocol", "returns",
-                 "--json", env=env)  # fmt: skip
+    """The PyBullet-trained smoke run (shared with the PyBullet pipeline test, so the suite
+    builds PyBullet's evaluation set once) evaluated on MuJoCo: stored beside the run on
+    MuJoCo's own evaluation set, read into columns of their own, never into the run's cell."""
+    out = tmp_path / "runs" / "rxr_ipt"
+    shutil.copytree(pybullet_smoke_run, out)  # the fixture's run stays as it was made
+    result = cli("evaluate", str(out), "--simulator", "mujoco", "--protocol", "returns",
+                 "--json")  # fmt: skip
     assert result.returncode == 0, result.stderr
     stored = json.loads(result.stdout)
-    assert stored["simulator"] == "pybullet" and stored["trained_on"] == "mujoco"
+    assert stored["simulator"] == "mujoco" and stored["trained_on"] == "pybullet"
     assert list(stored["protocols"]) == ["returns"]
     own = json.loads((out / "evaluation.json").read_text())
-    assert stored["eval_set"]["digest"] != own["eval_set"]["digest"]  # PyBullet's own set
-    assert json.loads((out / "engines" / "pybullet-evaluation.json").read_text()) == stored
+    assert stored["eval_set"]["digest"] != own["eval_set"]["digest"]  # MuJoCo's own set
+    assert json.loads((out / "engines" / "mujoco-evaluation.json").read_text()) == stored
     board = cli("leaderboard", str(tmp_path / "runs"), "--format", "json")
     assert board.returncode == 0, board.stderr
     tables = {(t["protocol"], t["metric"]): t for t in json.loads(board.stdout)["tables"]}
     across = tables["returns across engines", "mean_return"]
-    assert across["methods"] == ["hold", "hold · pybullet", "hold · pybullet gap"]
+    assert across["methods"] == ["rxr_ipt", "rxr_ipt · mujoco", "rxr_ipt · mujoco gap"]
     cells = across["rows"][0]["cells"]
-    mujoco_return = own["protocols"]["returns"]["metrics"]["mean_return"]
-    pybullet_return = stored["protocols"]["returns"]["metrics"]["mean_return"]
-    assert cells["hold"]["values"] == [mujoco_return]
-    assert cells["hold · pybullet"]["values"] == [pybullet_return]
-    assert cells["hold · pybullet gap"]["values"] == [
-        pytest.approx(pybullet_return - mujoco_return)
-    ]
+    own_return = own["protocols"]["returns"]["metrics"]["mean_return"]
+    mujoco_return = stored["protocols"]["returns"]["metrics"]["mean_return"]
+    assert cells["rxr_ipt"]["values"] == [own_return]
+    assert cells["rxr_ipt · mujoco"]["values"] == [mujoco_return]
+    assert cells["rxr_ipt · mujoco gap"]["values"] == [pytest.approx(mujoco_return - own_return)]
     # The run's own table is untouched by the other engine's numbers.
-    assert tables["returns", "mean_return"]["methods"] == ["hold"]
-    refused = cli("evaluate", str(out), "--simulator", "mujoco", env=env)
-    assert refused.returncode == 2 and "was trained on mujoco" in refused.stderr
+    assert tables["returns", "mean_return"]["methods"] == ["rxr_ipt"]
+    refused = cli("evaluate", str(out), "--simulator", "pybullet")
+    assert refused.returncode == 2 and "was trained on pybullet" in refused.stderr

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -80,7 +81,7 @@ def test_protocols_apply_to_their_tasks() -> None:
 
 @pytest.fixture(scope="module")
 def parts(tmp_path_factory: pytest.TempPathFactory):
-    cache = tmp_path_factory.mktemp("eval-cache")
+    cache = Path(os.environ["RXR_BENCH_CACHE"])  # the suite's: smoke evaluation sets, once
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     yield task, sim, cache
     sim.close()
@@ -152,7 +153,6 @@ def test_evaluate_command_reproduces_the_run(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """``rxr-bench evaluate RUN`` gives the run's own evaluation.json, number for number."""
-    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path / "cache"))
     request = RunRequest(method="fi", task="gait", object="cube")
     run = Run.create(resolve_run(get_registry(), request), get_budget("smoke"),
                      tmp_path / "run", progress=False, log=False)  # fmt: skip
@@ -228,7 +228,6 @@ def test_reference_methods_train_nothing_and_are_evaluated_like_any_method(
     """``hold`` and ``random`` runs complete with an evaluation.json on the same evaluation
     set as the methods; ``evaluate`` reproduces them; hold's returns are zero actions'.
     Running and evaluating in-process leave the caller's torch thread count as it was."""
-    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path / "cache"))
     budget = get_budget("smoke")
     evaluations = {}
     callers = torch.get_num_threads()

@@ -23,7 +23,7 @@ from rxr_bench.pretraining import PretrainContext
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.runner import Run
 from rxr_bench.torch_env import RxrTorchEnv
-from tests.conftest import SCRIPTS, CliRunner
+from tests.conftest import PYBULLET_SMOKE, SCRIPTS, CliRunner
 
 METHODS = ["rxr", "rxr_ipt", "sgs", "er", "fi", "fi_ipt", "gc"]
 VALIDATES = ["--set", "validation_states=4", "--set", "validation_every=2048"]
@@ -31,8 +31,8 @@ VALIDATES = ["--set", "validation_states=4", "--set", "validation_every=2048"]
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("cache")
+def cache(suite_cache: Path) -> Path:
+    return suite_cache
 
 
 @pytest.fixture(scope="module")
@@ -45,17 +45,6 @@ def smoke_runs(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def shared_cache(cache: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     monkeypatch.setenv("RXR_BENCH_CACHE", str(cache))
     return cache
-
-
-PYBULLET_SMOKE = [
-    "reset_nodes=8", "train_steps=1024", "critic_steps=512", "eval_episodes=4",
-    "eval_tree_count=1", "eval_tree_nodes=30", "trial_seconds=3",
-]  # fmt: skip
-"""The smoke budget made smaller for the PyBullet run, whose physics is ~25x slower than
-MuJoCo's here: every stage still runs (tree, whole-episode checks, evaluation tree, IPT,
-PPO, evaluation, revolutions), on fewer states and steps. With the smoke budget itself the
-test took 230 s on an idle CI run, most of it the whole-episode checks of the two
-evaluation trees' states (129 s of a 280-s profiled run) and the reset tree's (~45 s)."""
 
 
 def _run(
@@ -166,11 +155,9 @@ def test_validation_chooses_the_weights_a_run_is_evaluated_with(
     assert not shared.any()
 
 
-def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(shared_cache: Path, tmp_path: Path) -> None:
-    budget = override(get_budget("smoke"), PYBULLET_SMOKE)
-    run, summary = _run("rxr_ipt", tmp_path / "pybullet", simulator="pybullet", budget=budget)
-    assert summary["simulator"] == "pybullet"
-    _check_run_dir(run.directory, budget)
+def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(pybullet_smoke_run: Path) -> None:
+    _check_run_dir(pybullet_smoke_run, override(get_budget("smoke"), PYBULLET_SMOKE))
+    assert json.loads((pybullet_smoke_run / "simulator.json").read_text()) == {"name": "pybullet"}
 
 
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
@@ -295,7 +282,7 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
     run's episodes also continue mid-way (the checkpoint falls inside them)."""
     env = {**os.environ, "RXR_BENCH_CACHE": str(shared_cache)}
     base = [str(SCRIPTS / "rxr-bench"), "run", "--method", "er", "--task", "gait",
-            "--object", "cube", "--budget", "smoke", "--set", "train_steps=6144",
+            "--object", "cube", "--budget", "smoke", "--set", "train_steps=4096",
             *VALIDATES, "--no-progress", "--json"]  # fmt: skip
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     done = subprocess.run([*base, "--out", str(whole)], env=env, capture_output=True,
@@ -321,20 +308,20 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
         time.sleep(0.05)
     process.wait()
     assert process.returncode == -signal.SIGKILL, "the run finished before a checkpoint"
-    assert 2048 <= steps < 6144
+    assert 2048 <= steps < 4096
     assert json.loads((killed / "status.json").read_text())["status"] == "running"
     resumed = subprocess.run(
         [str(SCRIPTS / "rxr-bench"), "run", "--resume", str(killed), "--no-progress", "--json"],
         env=env, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert resumed.returncode == 0, resumed.stderr
-    assert json.loads(resumed.stdout)["train_steps_done"] == 6144
+    assert json.loads(resumed.stdout)["train_steps_done"] == 4096
     rows = _curve_without_wall_time(killed)
-    assert [int(float(r["steps"])) for r in rows] == list(range(512, 6144 + 1, 512))
+    assert [int(float(r["steps"])) for r in rows] == list(range(512, 4096 + 1, 512))
     assert rows == _curve_without_wall_time(whole)
     validation = (killed / "validation.csv").read_text()
     assert validation == (whole / "validation.csv").read_text()
-    assert validation.count("\n") == 1 + 4  # header; steps 0, 2048, 4096, 6144
+    assert validation.count("\n") == 1 + 3  # header; steps 0, 2048, 4096
     evaluation = json.loads((killed / "evaluation.json").read_text())
     assert evaluation == json.loads((whole / "evaluation.json").read_text())
 

@@ -116,7 +116,6 @@ def test_evaluate_records_episodes_and_metrics(tmp_path: Path, monkeypatch, caps
     from rxr_bench.resolve import RunRequest, resolve_run
     from rxr_bench.runner import Run
 
-    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path / "cache"))
     request = RunRequest(method="fi", task="gait", object="cube")
     run = Run.create(
         resolve_run(get_registry(), request),

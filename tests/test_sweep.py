@@ -19,8 +19,8 @@ from tests.conftest import PACKAGES, SCRIPTS, pip_install_target
 
 
 @pytest.fixture(scope="module")
-def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return tmp_path_factory.mktemp("sweep-cache")
+def cache(suite_cache: Path) -> Path:
+    return suite_cache
 
 
 @pytest.fixture
@@ -57,24 +57,24 @@ def test_a_grid_on_both_engines_gives_the_same_leaderboard(
     tmp_path: Path, env, capsys: pytest.CaptureFixture[str]
 ) -> None:
     pytest.importorskip("ray")
-    assert main(_sweep(tmp_path / "local", "--workers", "2", *SMALLER)) == 0
+    assert main(_sweep(tmp_path / "local", "--workers", "2", *SMALLER, seeds="0")) == 0
     local = json.loads((tmp_path / "local" / "sweep.json").read_text())
-    assert [c["status"] for c in local["finished"]] == ["complete"] * 8
+    assert [c["status"] for c in local["finished"]] == ["complete"] * 4
     # Ray (a real local instance) on part of the grid, kept short for CI: its cells must
     # match the local ones exactly.
     assert main(_sweep(tmp_path / "ray", "--engine", "ray", "--workers", "2", *SMALLER,
-                       methods="fi", objects="cube")) == 0  # fmt: skip
+                       methods="fi", objects="cube", seeds="0")) == 0  # fmt: skip
     ray_tables = _tables(tmp_path / "ray", capsys)
     local_tables = _tables(tmp_path / "local", capsys)
     for theirs, ours in zip(ray_tables, local_tables, strict=True):
         assert theirs["metric"] == ours["metric"]
         row = next(r for r in ours["rows"] if r["object"] == "cube")
         assert theirs["rows"][0]["cells"]["fi"] == row["cells"]["fi"]
-    # the full tables hold every method, object and seed
+    # the full tables hold every method and object (cells over several seeds: test_leaderboard)
     assert {m for t in local_tables for m in t["methods"]} == {"fi", "er"}
     seeds = [c["n"] for t in local_tables for r in t["rows"] if r["object"] != "all"
              for c in r["cells"].values()]  # fmt: skip
-    assert seeds == [2] * len(seeds) and len(seeds) == 3 * 2 * 2  # tables x objects x methods
+    assert seeds == [1] * len(seeds) and len(seeds) == 3 * 2 * 2  # tables x objects x methods
 
 
 def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, env) -> None:
