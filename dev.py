@@ -7,8 +7,9 @@
 
 Each command is complete by itself on a fresh machine with nothing but Python 3.11: it creates
 ``.venv``, installs the project (editable) with its development and ``gpu`` extras (MuJoCo
-Warp's tests run on its CPU device), and reinstalls only when pyproject.toml or this file
-changes. Extra arguments are passed to the underlying tool.
+Warp's tests run on its CPU device) at the exact versions of ``constraints.txt``, and
+reinstalls only when pyproject.toml, constraints.txt or this file changes. Extra arguments
+are passed to the underlying tool.
 """
 
 from __future__ import annotations
@@ -25,6 +26,9 @@ VENV = ROOT / ".venv"
 STAMP = VENV / ".rxr-bench-installed"
 BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
 PYTHON = BIN / "python"
+CONSTRAINTS = ROOT / "constraints.txt"
+"""Exact versions of every dependency (``pip install -c``): a release of an engine or of a
+numerics library changes what a run computes."""
 
 # Pinned here rather than in pyproject.toml: an unpinned torch pulls a multi-GB CUDA build.
 EXTRA_REQUIREMENTS: list[str] = ["torch==2.13.0"]
@@ -44,7 +48,7 @@ def find_python311() -> str:
 
 def fingerprint() -> str:
     digest = hashlib.sha256()
-    for path in (ROOT / "pyproject.toml", Path(__file__).resolve()):
+    for path in (ROOT / "pyproject.toml", CONSTRAINTS, Path(__file__).resolve()):
         digest.update(path.read_bytes())
     return digest.hexdigest()
 
@@ -61,7 +65,8 @@ def ensure_env() -> None:
     want = fingerprint()
     if STAMP.exists() and STAMP.read_text() == want:
         return
-    pip = [str(PYTHON), "-m", "pip", "install", "--disable-pip-version-check", "-q"]
+    pip = [str(PYTHON), "-m", "pip", "install", "--disable-pip-version-check", "-q",
+           "-c", str(CONSTRAINTS)]  # fmt: skip
     if EXTRA_REQUIREMENTS and call([*pip, *EXTRA_REQUIREMENTS]) != 0:
         sys.exit("dev.py: error: installing pinned requirements failed")
     if call([*pip, "-e", ".[dev,gpu]"]) != 0:  # gpu: the mujoco_warp tests run on Warp's CPU

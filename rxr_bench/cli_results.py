@@ -12,6 +12,7 @@ from pathlib import Path
 from rxr_bench.atomic import write_text
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
+from rxr_bench.simulator import engine_label
 
 
 def format_evaluation(evaluation: dict) -> str:
@@ -24,7 +25,7 @@ def format_evaluation(evaluation: dict) -> str:
         chosen = f", weights of step {weights['steps']:,} ({how})"
     lines = [
         f"evaluation on {eval_set['episodes']} states of evaluation set v{eval_set['version']} "
-        f"({eval_set['digest']}){chosen}:"
+        f"({eval_set['digest']}) on {engine_label(evaluation.get('engine'))}{chosen}:"
     ]
     for name, result in evaluation["protocols"].items():
         metrics = ", ".join(f"{k} {v:.3g}" for k, v in result["metrics"].items())

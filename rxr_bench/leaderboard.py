@@ -8,9 +8,10 @@ runs came from; each table the budget, suite, evaluation-set and protocol versio
 
 A table never mixes what is not comparable: runs of different budgets (name or version),
 suite, task, protocol or evaluation-set versions in one table, of different object or
-simulator versions or evaluation sets in one row, of different component versions in one
-column, or two runs of one seed in one cell, are refused with a message naming them. Runs
-that are incomplete, failed or lack an evaluation are listed apart, never averaged in.
+simulator versions, engine releases (the ``engine`` an evaluation records) or evaluation
+sets in one row, of different component versions in one column, or two runs of one seed in
+one cell, are refused with a message naming them. Runs that are incomplete, failed or lack
+an evaluation are listed apart, never averaged in.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ import pandas as pd
 from rxr_bench.cross_engine import load_engine_results
 from rxr_bench.errors import UsageError
 from rxr_bench.hardware import load_target_results
+from rxr_bench.simulator import engine_label
 from rxr_bench.stats import CONFIDENCE, RESAMPLES, bootstrap_ci, difference_ci, iqm
 
 LEADERBOARD_VERSION = "2"
@@ -160,6 +162,7 @@ def _frame(runs: list[RunRecord], categories: dict[str, str]) -> pd.DataFrame:
         method_versions = " / ".join(
             run.component_version(k) for k in ("method", "reset_source", "pretraining")
         )
+        engine = engine_label(run.evaluation.get("engine"))
         if request.get("ppo"):  # trained with --ppo overrides: never the default's column
             method_versions += f" ppo {json.dumps(request['ppo'], sort_keys=True)}"
         common = {
@@ -174,7 +177,7 @@ def _frame(runs: list[RunRecord], categories: dict[str, str]) -> pd.DataFrame:
             "suite_version": run.config["suite_version"],
             "task_version": run.component_version("task"),
             "object_version": run.component_version("object"),
-            "simulator_version": run.component_version("simulator"),
+            "simulator_version": f"{run.component_version('simulator')} ({engine})",
             "commit": str(run.config.get("git_commit", "unknown"))[:12],
         }
         for protocol, result in run.evaluation["protocols"].items():
@@ -226,7 +229,10 @@ def _engine_rows(run: RunRecord, common: dict[str, Any], method_versions: str) -
                 "eval_set_version": other["eval_set"]["version"],
                 "eval_set": eval_sets,
             }
-            versions = f"{method_versions} / {engine} v{other.get('simulator_version', '?')}"
+            versions = (
+                f"{method_versions} / {engine} v{other.get('simulator_version', '?')} "
+                f"({engine_label(other.get('engine'))})"
+            )
             # the commit that made each number: the run's, or the engine evaluation's
             theirs = str(other.get("git_commit", "unknown"))[:12]
             for metric in result["leaderboard"]:

@@ -32,6 +32,7 @@ import sys
 import time
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
+from importlib.metadata import version
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,15 @@ RUN_TORCH_THREADS = 1
 updates take ``ppo.LEARNING_THREADS``). Set for the run and restored after it, so a run
 started in-process leaves the caller's torch as it found it: the thread count changes float
 summation order, and with it every number a run computes."""
+
+
+RECORDED_LIBRARIES = ("numpy", "torchrl", "tensordict")
+"""Numerics libraries besides torch whose release a run records (``config.json``: the
+engines record themselves in ``simulator.json``)."""
+
+
+def library_versions() -> dict[str, str]:
+    return {name: version(name) for name in RECORDED_LIBRARIES}
 
 
 def git_commit() -> str:
@@ -169,6 +179,7 @@ class Run:
             "ppo": asdict(ppo_config(resolved.request.ppo)),
             "python": platform.python_version(),
             "torch": torch.__version__,
+            "libraries": library_versions(),
             "machine": platform.machine(),
             "cpus": os.cpu_count(),
             "created": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
@@ -497,4 +508,4 @@ def evaluate_policy(
     finally:
         if recorder is not None:
             recorder.close()
-    return {"eval_set": eval_set.describe(), "protocols": results}
+    return {"eval_set": eval_set.describe(), "engine": sim.describe(), "protocols": results}

@@ -124,6 +124,15 @@ class StepResult:
     step, when requested."""
 
 
+def engine_label(engine: dict[str, Any] | None) -> str:
+    """An engine as :meth:`Simulator.describe` records it, in words (``mujoco 4.0.0``). An
+    engine release is other physics: two numbers share a leaderboard row only when their
+    labels agree. Evaluations made before engines were recorded read ``engine unrecorded``."""
+    if not engine:
+        return "engine unrecorded"
+    return ", ".join(f"{key} {value}" for key, value in sorted(engine.items()) if key != "name")
+
+
 class Simulator(ABC):
     """A physics backend for one hand and one object. Subclasses implement the engine part."""
 
@@ -197,8 +206,10 @@ class Simulator(ABC):
         """The engine's object mass (kg) and 3x3 inertia about its COM in the object frame."""
 
     def describe(self) -> dict[str, Any]:
-        """What a run records of the engine it trained on (``simulator.json``): its name and
-        whatever else sets its numerics (a GPU backend's device and library versions)."""
+        """What fixes this engine's numerics besides the model: its name, the versions of
+        the libraries that step it, a GPU backend's device. A run records it
+        (``simulator.json``), tree-cache keys include it and a leaderboard row never mixes
+        two of them: another engine release is another benchmark's physics."""
         return {"name": self.name}
 
     @property

@@ -26,6 +26,7 @@ def plant_run(
     eval_digest: str = "e0",
     commit: str = "abcdef1234567890",
     ppo: dict | None = None,
+    engine: str = "4.0.0",
 ) -> Path:
     """A run directory as the runner writes it, with a planted evaluation."""
     directory = root / f"{method}-{obj}-{budget}-s{seed}"
@@ -47,6 +48,7 @@ def plant_run(
     (directory / "status.json").write_text(json.dumps({"status": status}))
     evaluation = {
         "eval_set": {"version": "1", "digest": eval_digest},
+        "engine": {"name": "mujoco", "mujoco": engine},
         "protocols": {
             "returns": {
                 "version": "1",

@@ -8,6 +8,7 @@ import math
 import os
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -249,6 +250,7 @@ def test_reference_methods_train_nothing_and_are_evaluated_like_any_method(
         torch.set_num_threads(callers)
     hold, random = evaluations["hold"], evaluations["random"]
     assert hold["eval_set"] == random["eval_set"]
+    assert hold["engine"] == random["engine"] == {"name": "mujoco", "mujoco": mujoco.__version__}
     sim = build_simulator(get_registry(), "mujoco", "cube")
     try:
         task = load_task("gait")

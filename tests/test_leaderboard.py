@@ -124,6 +124,7 @@ def test_csv_html_and_json_formats(tmp_path: Path, capsys: pytest.CaptureFixture
         ({"suite": "0.2"}, "refusing to mix suite versions"),
         ({"eval_digest": "other"}, "refusing to mix eval sets"),
         ({"ppo": {"gamma": 0.9}}, "refusing to mix method versions in one column"),
+        ({"engine": "4.2.0"}, "refusing to mix simulator versions in one row"),
     ],
 )
 def test_mixing_is_refused(

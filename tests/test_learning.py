@@ -8,8 +8,10 @@ import os
 import signal
 import subprocess
 import time
+from importlib.metadata import version
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -86,7 +88,9 @@ def test_every_method_completes_the_smoke_budget_on_mujoco(
     _check_run_dir(run.directory)
     uses_tree = method in ("rxr", "rxr_ipt")
     assert (run.directory / "tree.json").exists() == uses_tree
-    assert json.loads((run.directory / "simulator.json").read_text()) == {"name": "mujoco"}
+    engine = {"name": "mujoco", "mujoco": mujoco.__version__}  # the release it ran
+    assert json.loads((run.directory / "simulator.json").read_text()) == engine
+    assert json.loads((run.directory / "evaluation.json").read_text())["engine"] == engine
     if method.endswith("ipt"):
         figures = json.loads((run.directory / "pretraining.json").read_text())
         assert figures["bc_heldout_after"] <= figures["bc_heldout_before"]
@@ -157,7 +161,9 @@ def test_validation_chooses_the_weights_a_run_is_evaluated_with(
 
 def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(pybullet_smoke_run: Path) -> None:
     _check_run_dir(pybullet_smoke_run, override(get_budget("smoke"), PYBULLET_SMOKE))
-    assert json.loads((pybullet_smoke_run / "simulator.json").read_text()) == {"name": "pybullet"}
+    engine = {"name": "pybullet", "pybullet": version("pybullet")}
+    assert json.loads((pybullet_smoke_run / "simulator.json").read_text()) == engine
+    assert json.loads((pybullet_smoke_run / "evaluation.json").read_text())["engine"] == engine
 
 
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:

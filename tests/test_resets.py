@@ -8,6 +8,7 @@ import itertools
 import json
 import subprocess
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -79,6 +80,17 @@ def test_a_batch_of_expansions_makes_what_single_expansions_on_the_same_tree_mak
         if ours is not None:
             assert ours.keys() == theirs.keys()
             assert all(np.array_equal(ours[k], theirs[k]) for k in ours)
+
+
+def test_another_engine_release_grows_trees_under_another_key(sim, monkeypatch) -> None:
+    """MuJoCo 4.0.0 and 4.2.0 grow different cube trees from the same seed (the whole tree
+    after its first diverging hold decision), so a cached tree is served only to the
+    release that grew it."""
+    described = sim.describe()
+    assert described == {"name": "mujoco", "mujoco": mujoco.__version__}
+    key = tree_key(tree_identity(sim, PARAMS))
+    monkeypatch.setattr(sim, "describe", lambda: {**described, "mujoco": "0.0.1"})
+    assert tree_key(tree_identity(sim, PARAMS)) != key
 
 
 def test_batched_growth_is_valid_deterministic_and_resumes_exactly(sim) -> None:

@@ -17,6 +17,7 @@ the sensor values; the readout is assembled here from the sensors, identically f
 from __future__ import annotations
 
 from abc import abstractmethod
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -98,6 +99,9 @@ class MjcfSimulator(Simulator):
         data.qpos[: self.hand.n_joints] = q
         mujoco.mj_kinematics(self.model, data)
         return np.array([data.site(f"f{i}_tip").xpos for i in range(self.hand.n_fingers)])
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "mujoco": mujoco.__version__}
 
     def object_inertia(self) -> tuple[float, np.ndarray]:
         body = self.model.body("object").id

@@ -119,7 +119,7 @@ class MujocoWarpSimulator(MjcfSimulator):
 
     def describe(self) -> dict[str, Any]:
         return {
-            "name": self.name,
+            **super().describe(),
             "device": str(self.device),
             "device_name": str(getattr(self.device, "name", self.device)),
             "warp": wp.__version__,

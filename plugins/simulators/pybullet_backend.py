@@ -37,6 +37,8 @@ import tempfile
 import weakref
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
+from importlib.metadata import version
+from typing import Any
 
 import numpy as np
 
@@ -473,6 +475,9 @@ class PybulletSimulator(Simulator):
 
     def controller_targets(self, states: np.ndarray) -> np.ndarray:
         return states[..., TARGET : TARGET + NJ]
+
+    def describe(self) -> dict[str, Any]:
+        return {"name": self.name, "pybullet": version("pybullet")}
 
     def object_inertia(self) -> tuple[float, np.ndarray]:
         p = self.world.p

@@ -1,11 +1,12 @@
 """Content-addressed tree cache: ``.npz`` arrays plus JSON metadata, never pickle.
 
 The key is the SHA-256 of everything that fixes what a tree computes: suite, hand, grasp,
-space and G-RRT versions, the object's geometry and version, the simulator and its physics
-parameters, and the G-RRT parameters, seed included, but not the number of nodes: growth is
-deterministic and appends nodes, so the first n nodes of a larger tree are the n-node tree.
-A request for more nodes than are stored resumes growth from the stored tree and its saved
-random-generator state, and gives the same tree as growing from scratch.
+space and G-RRT versions, the object's geometry and version, the simulator (with its
+engine's versions and device, :meth:`Simulator.describe`) and its physics parameters, and
+the G-RRT parameters, seed included, but not the number of nodes: growth is deterministic
+and appends nodes, so the first n nodes of a larger tree are the n-node tree. A request for
+more nodes than are stored resumes growth from the stored tree and its saved random-generator
+state, and gives the same tree as growing from scratch.
 
 Files are written atomically (temporary file, then rename). The JSON holds the SHA-256 of the
 ``.npz``; a truncated or altered file fails that check, is reported, and is regrown.
@@ -52,7 +53,7 @@ def tree_identity(sim: Simulator, params: TreeParams) -> dict[str, Any]:
         "space_version": SPACE_VERSION,
         "grrt_version": GRRT_VERSION,
         "object": {"name": geometry.name, "version": geometry.version, "geometry": repr(geometry)},
-        "simulator": sim.name,
+        "simulator": sim.describe(),
         "physics": {k: v for k, v in asdict(sim.params).items()},
         "params": params.as_dict(),
     }
