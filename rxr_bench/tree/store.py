@@ -53,7 +53,8 @@ def tree_identity(sim: Simulator, params: TreeParams) -> dict[str, Any]:
         "space_version": SPACE_VERSION,
         "grrt_version": GRRT_VERSION,
         "object": {"name": geometry.name, "version": geometry.version, "geometry": repr(geometry)},
-        "simulator": sim.describe(),
+        "simulator": sim.name,
+        "engine": sim.describe(),  # its release (and device): another release, another tree
         "physics": {k: v for k, v in asdict(sim.params).items()},
         "params": params.as_dict(),
     }
