@@ -13,25 +13,42 @@ the share of episodes that drop the object and their mean return. The motions, a
 - ``jitter R``: setpoints redrawn every step R rad (std) about the start setpoints, i.e.
   noise that does not accumulate (what absolute setpoint actions would explore with).
 
-python docs/measurements/fragility.py
+python docs/measurements/fragility.py [--kp K]
+
+``--kp K`` scores the same states (grown, checked and drawn with the hand's own gain) on a
+hand whose position gain is ``K`` N·m/rad instead of ``HAND.kp``: whether a stiffer hand
+would hold these grasps under the same motions. A diagnostic only: another gain is another
+hand (version), and its trees would be other trees.
 """
 
 from __future__ import annotations
+
+import argparse
+from dataclasses import replace
 
 import numpy as np
 from common import parts, training_source
 
 from rxr_bench.budgets import get_budget
+from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch
 from rxr_bench.evalset import build_eval_set
+from rxr_bench.hand import HAND
+from rxr_bench.plugins import get_registry
 from rxr_bench.task import ACTION_SCALE
 
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("--kp", type=float, default=HAND.kp, help="the scoring hand's position gain")
+args = parser.parse_args()
 STEPS = 100
 task, sim = parts()
 budget = get_budget("small")
 evaluation = build_eval_set(sim, task, "cube", budget).states
 resets = training_source(sim).states()
 training = resets[np.sort(np.random.default_rng(1).choice(len(resets), 32, replace=False))]
+if args.kp != HAND.kp:
+    options = {"nthread": 1, "hand": replace(HAND, kp=args.kp)}
+    sim = build_simulator(get_registry(), "mujoco", "cube", options=options)
 
 
 def score(states: np.ndarray, motion: str, size: float) -> tuple[float, float]:
@@ -61,6 +78,7 @@ def score(states: np.ndarray, motion: str, size: float) -> tuple[float, float]:
     return 1.0 - alive.mean(), returns.mean()
 
 
+print(f"hand kp {sim.hand.kp:g} N·m/rad")
 print("motion         evaluation set (drop / return)   training resets (drop / return)")
 for motion, size in [("hold", 0.0), ("walk", 0.05), ("walk", 0.2), ("walk", 0.5), ("drift", 0.05),
                      ("drift", 0.2), ("close", 0.05), ("open", 0.05), ("jitter", 0.0375),
