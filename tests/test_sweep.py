@@ -84,10 +84,18 @@ def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, e
     process = subprocess.Popen(command, env=env, start_new_session=True,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     first = out / "fi-gait-cube-mujoco-s0-smoke" / "evaluation.json"
+    status = first.parent / "status.json"
+
+    def complete() -> bool:  # what the sweep skips: the status, written after the evaluation
+        try:
+            return json.loads(status.read_text())["status"] == "complete"
+        except (FileNotFoundError, json.JSONDecodeError):
+            return False
+
     deadline = time.monotonic() + 240
-    while not first.exists() and time.monotonic() < deadline:
+    while not complete() and time.monotonic() < deadline:
         time.sleep(0.5)
-    assert first.exists(), "the first run did not finish in time"
+    assert complete(), "the first run did not finish in time"
     os.killpg(process.pid, signal.SIGKILL)  # the sweep and the run in progress
     process.wait()
     stamp = first.stat().st_mtime_ns
