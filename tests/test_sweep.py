@@ -14,7 +14,7 @@ import pytest
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.cli import main
-from rxr_bench.sweep import SweepSpec, cell_command, parse_seeds, recorded_budget
+from rxr_bench.sweep import SweepSpec, _status, cell_command, parse_seeds, recorded_budget
 from tests.conftest import PACKAGES, SCRIPTS, pip_install_target
 
 
@@ -84,18 +84,11 @@ def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, e
     process = subprocess.Popen(command, env=env, start_new_session=True,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
     first = out / "fi-gait-cube-mujoco-s0-smoke" / "evaluation.json"
-    status = first.parent / "status.json"
-
-    def complete() -> bool:  # what the sweep skips: the status, written after the evaluation
-        try:
-            return json.loads(status.read_text())["status"] == "complete"
-        except (FileNotFoundError, json.JSONDecodeError):
-            return False
-
+    # wait for what the sweep skips: the run's status, written after its evaluation
     deadline = time.monotonic() + 240
-    while not complete() and time.monotonic() < deadline:
+    while _status(first.parent) != "complete" and time.monotonic() < deadline:
         time.sleep(0.5)
-    assert complete(), "the first run did not finish in time"
+    assert _status(first.parent) == "complete", "the first run did not finish in time"
     os.killpg(process.pid, signal.SIGKILL)  # the sweep and the run in progress
     process.wait()
     stamp = first.stat().st_mtime_ns

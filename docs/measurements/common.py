@@ -11,6 +11,7 @@ import torch
 from rxr_bench.budgets import get_budget, reset_source_sizes
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import load_task
+from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import deterministic
 from rxr_bench.runner import Run
@@ -18,10 +19,10 @@ from rxr_bench.runner import Run
 Policy = Callable[[np.ndarray], np.ndarray]
 
 
-def parts(obj: str = "cube"):
-    """The gait task and a one-thread MuJoCo simulator of ``obj``."""
+def parts(obj: str = "cube", hand: HandSpec = HAND):
+    """The gait task and a one-thread MuJoCo simulator of ``obj`` (on ``hand``)."""
     torch.set_num_threads(1)
-    sim = build_simulator(get_registry(), "mujoco", obj, options={"nthread": 1})
+    sim = build_simulator(get_registry(), "mujoco", obj, options={"nthread": 1, "hand": hand})
     return load_task("gait"), sim
 
 

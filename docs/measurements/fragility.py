@@ -30,11 +30,9 @@ import numpy as np
 from common import parts, training_source
 
 from rxr_bench.budgets import get_budget
-from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch
 from rxr_bench.evalset import build_eval_set
 from rxr_bench.hand import HAND
-from rxr_bench.plugins import get_registry
 from rxr_bench.task import ACTION_SCALE
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -46,9 +44,8 @@ budget = get_budget("small")
 evaluation = build_eval_set(sim, task, "cube", budget).states
 resets = training_source(sim).states()
 training = resets[np.sort(np.random.default_rng(1).choice(len(resets), 32, replace=False))]
-if args.kp != HAND.kp:
-    options = {"nthread": 1, "hand": replace(HAND, kp=args.kp)}
-    sim = build_simulator(get_registry(), "mujoco", "cube", options=options)
+if args.kp != HAND.kp:  # the same states, scored on another hand
+    _, sim = parts(hand=replace(HAND, kp=args.kp))
 
 
 def score(states: np.ndarray, motion: str, size: float) -> tuple[float, float]:
