@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rxr_bench.budgets import Budget
-from rxr_bench.resets import episode_check
+from rxr_bench.resets import StabilityCheck, episode_check
 from rxr_bench.simulator import Simulator
 from rxr_bench.task import Task
 from rxr_bench.tree.forest import grow_forest
@@ -133,12 +133,14 @@ def build_eval_set(
     store: TreeStore | None = None,
     progress: bool = False,
     kind: StateSetKind = EVALUATION,
+    also: StabilityCheck | None = None,
 ) -> EvalSet:
     """The evaluation set (or another ``kind`` of fixed set) for ``task`` on ``sim``'s object
-    under ``budget`` (grown once, then loaded from the tree cache)."""
+    under ``budget`` (grown once, then loaded from the tree cache); ``also``: a check its
+    states must pass besides the episode check (:func:`build_state_set`)."""
     return build_state_set(
         sim, task, object_name, budget, kind.tree_seed, kind.draw_seed,
-        getattr(budget, kind.size_field), store, progress,
+        getattr(budget, kind.size_field), store, progress, also,
     )  # fmt: skip
 
 
@@ -152,10 +154,12 @@ def build_state_set(
     count: int,
     store: TreeStore | None = None,
     progress: bool = False,
+    also: StabilityCheck | None = None,
 ) -> EvalSet:
-    """``count`` path states that hold a whole episode, drawn with ``draw_seed`` in equal
-    shares from ``budget.eval_tree_count`` trees of seeds ``tree_seed``, ``tree_seed + 1``,
-    ... sharing ``budget.eval_tree_nodes`` nodes (with the goals)."""
+    """``count`` path states that hold a whole episode (and pass ``also``, when given: e.g.
+    a hold under setpoint jitter), drawn with ``draw_seed`` in equal shares from
+    ``budget.eval_tree_count`` trees of seeds ``tree_seed``, ``tree_seed + 1``, ... sharing
+    ``budget.eval_tree_nodes`` nodes (with the goals)."""
     params = TreeParams(
         space=space_for_task(task.name), kmax=budget.kmax, seed=tree_seed, batch=budget.tree_batch
     )
@@ -172,6 +176,10 @@ def build_state_set(
         path_nodes = nodes[nodes != 0] if len(nodes) > 1 else nodes
         holds = node_holds(sim, grown.result.tree, grown.result.key, path_nodes, check, store,
                            progress)  # fmt: skip
+        if also is not None and holds.any():
+            holds[holds] = node_holds(
+                sim, grown.result.tree, grown.result.key, path_nodes[holds], also, store, progress
+            )
         pools.append((grown, path_nodes, path_nodes[holds]))
     filled = [pool for pool in pools if len(pool[2])]
     if not filled:
@@ -197,5 +205,5 @@ def build_state_set(
         tree_count=trees,
         candidates=sum(len(pool[2]) for pool in pools),
         path_nodes=sum(len(pool[1]) for pool in pools),
-        hold_check=check.tag,
+        hold_check=check.tag + (f"+{also.tag}" if also is not None else ""),
     )

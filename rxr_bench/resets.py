@@ -72,18 +72,29 @@ class StabilityCheck:
     (:func:`rxr_bench.task.fallen`: the centre has moved ``DROP_MARGIN`` down from where the
     state started), so a state that passes holds a whole episode under constant setpoints
     exactly as the task would see it (:func:`episode_check`).
+
+    With ``jitter`` (rad) the setpoints are not held but redrawn every control period about
+    the state's own, with that standard deviation (noise that does not accumulate), in
+    ``trials`` independent draws; a state passes only if it holds through every draw. The
+    noise of a state is drawn from a generator seeded by the state's own bytes, so a state's
+    result does not depend on which others it is checked with (hold results are cached per
+    node). A state that holds only while its setpoints stand still is one no policy can move
+    from (docs/learning.md, "Why the policies are brittle").
     """
 
     seconds: float = HOLD_SECONDS
     speed_limit: float | None = None
     episode_rule: bool = False
+    jitter: float = 0.0
+    trials: int = 1
 
     @property
     def tag(self) -> str:
         """What identifies the check's result (cached hold results are keyed by it)."""
         rule = "episode" if self.episode_rule else "grasp"
         speed = f"-v{self.speed_limit:g}" if self.speed_limit is not None else ""
-        return f"{rule}-{self.seconds:g}s{speed}-c{HOLD_CHECK_VERSION}"
+        noise = f"-j{self.jitter:g}x{self.trials}" if self.jitter > 0 else ""
+        return f"{rule}-{self.seconds:g}s{speed}{noise}-c{HOLD_CHECK_VERSION}"
 
     def periods(self, sim: Simulator) -> int:
         return round(self.seconds / sim.hand.control_dt)
@@ -91,6 +102,27 @@ class StabilityCheck:
     def run(self, sim: Simulator, states: np.ndarray, early_exit: bool = True) -> np.ndarray:
         """(B,) bool: which states pass. ``early_exit`` stops simulating dropped ones."""
         states = sim.check_states(states)
+        if self.jitter <= 0:
+            return self._hold(sim, states, None, early_exit)
+        periods, joints = self.periods(sim), sim.hand.n_joints
+        noise = np.stack([
+            np.random.default_rng(list(np.frombuffer(state.tobytes(), dtype=np.uint32)))
+            .normal(size=(self.trials, periods, joints)) * self.jitter
+            for state in states
+        ])  # fmt: skip
+        alive = np.ones(len(states), dtype=bool)
+        for trial in range(self.trials):
+            index = np.flatnonzero(alive)
+            if not len(index):
+                break
+            alive[index] = self._hold(sim, states[index], noise[index, trial], early_exit)
+        return alive
+
+    def _hold(
+        self, sim: Simulator, states: np.ndarray, noise: np.ndarray | None, early_exit: bool
+    ) -> np.ndarray:
+        """Hold ``states`` at their setpoints (plus ``noise``, (B, periods, joints), when
+        given) for the check's time; (B,) bool: which pass."""
         targets = sim.controller_targets(states)  # no contact solve needed for the hold
         alive = np.ones(len(states), dtype=bool)
         start_height = sim.object_pose(states)[0][:, 2]
@@ -100,7 +132,11 @@ class StabilityCheck:
         while remaining > 0 and alive.any():
             count = min(chunk, remaining)
             index = np.flatnonzero(alive)
-            result = sim.step(current[index], np.repeat(targets[index, None], count, axis=1))
+            held = np.repeat(targets[index, None], count, axis=1)
+            if noise is not None:
+                done = self.periods(sim) - remaining
+                held = held + noise[index, done : done + count]
+            result = sim.step(current[index], held)
             heights = np.nan_to_num(sim.object_pose(result.states)[0][..., 2], nan=-np.inf)
             if self.episode_rule:
                 fell = fallen(heights, start_height[index, None])  # palm down, as every start

@@ -411,6 +411,28 @@ def test_episode_check_holds_for_the_tasks_episode_by_its_drop_rule(sim) -> None
     assert check.run(sim, np.stack([grasp, open_hand])).tolist() == [True, False]
 
 
+def test_jitter_check_redraws_setpoints_per_state_and_drops_what_a_hold_keeps(
+    sim, small_tree
+) -> None:
+    """Setpoint noise decides: the initial grasp holds 2 s under constant setpoints and under
+    small noise, and falls under large noise; each state's noise comes from its own bytes, so
+    its result does not depend on the states checked beside it; the tag names the noise."""
+    grasp = sim.initial_state()
+    steady = StabilityCheck(2.0, episode_rule=True)
+    small = StabilityCheck(2.0, episode_rule=True, jitter=0.01, trials=2)
+    large = StabilityCheck(2.0, episode_rule=True, jitter=0.1, trials=2)
+    assert large.tag == "episode-2s-j0.1x2-c1" and steady.tag == "episode-2s-c1"
+    assert steady.run(sim, grasp[None]).tolist() == [True]
+    assert small.run(sim, grasp[None]).tolist() == [True]
+    assert large.run(sim, grasp[None]).tolist() == [False]
+    mixed = StabilityCheck(2.0, episode_rule=True, jitter=0.05, trials=2)
+    nodes = small_tree.states[:8]
+    alone = np.concatenate([mixed.run(sim, node[None]) for node in nodes])
+    assert 0 < alone.sum() < len(nodes)  # some hold this noise, some fall
+    assert mixed.run(sim, nodes[::-1]).tolist() == alone[::-1].tolist()
+    assert mixed.run(sim, nodes).tolist() == alone.tolist()
+
+
 def test_rxr_tree_hands_out_only_states_that_hold_a_whole_episode(u_sim, tmp_path, monkeypatch):
     """On the U, a tree grown under the paper's 2-s check has path nodes that fall within an
     episode; the source leaves them out (every state it hands out holds when simulated

@@ -48,3 +48,26 @@ def checkpoint_policy(directory: Path, task, sim) -> tuple[Policy, int]:
 
 def summary(row: dict[str, float]) -> str:
     return f"{row['mean_return']:7.2f} / {row['drop_rate']:.2f} / {row['mean_rotation_z']:5.2f}"
+
+
+def jitter_check(jitter: float, seconds: float = 10.0, trials: int = 2):
+    """The hold under redrawn setpoints (``jitter`` rad std every control period, ``trials``
+    draws of ``seconds`` each, the task's drop rule) that the jitter experiments ask of
+    start states (docs/learning.md, "Grasps that survive setpoint noise")."""
+    from rxr_bench.resets import StabilityCheck
+
+    return StabilityCheck(seconds, episode_rule=True, jitter=jitter, trials=trials)
+
+
+def keep_robust(source, sim, check) -> int:
+    """Narrow an ``rxr_tree`` source's resets to the states that also pass ``check`` (checked
+    per tree node and cached beside the tree); returns how many it held before."""
+    from rxr_bench.tree.holds import node_holds
+
+    before = len(source.reset_states)
+    kept = []
+    for grown, nodes in zip(source.trees, source.kept, strict=True):
+        holds = node_holds(sim, grown.result.tree, grown.result.key, nodes, check, progress=True)
+        kept.append(grown.result.tree.states[nodes[holds]])
+    source.reset_states = np.concatenate(kept)
+    return before

@@ -26,8 +26,13 @@ With ``--gravity F`` the tree resets are trained under a gravity curriculum, as 
 its fixed grasp: gravity rises linearly from 0 to full over the first ``F`` of the steps and
 stays full for the rest (the evaluations run at full gravity, as always).
 
+With ``--jitter R`` training draws only the resets that also hold through two 10-s draws of
+setpoints redrawn every control period with std ``R`` rad (``common.jitter_check``), and the
+policy is scored on an evaluation set drawn from the evaluation trees' states that pass the
+same check, besides evaluation set v3.
+
 python docs/measurements/short_runs.py STEPS [--anchor K | --leak L | --relative] [--pose W]
-    [--cap P] [--gravity F] [--seed S] [KEY=VALUE ...]  (--ppo)
+    [--cap P] [--gravity F] [--jitter R] [--seed S] [KEY=VALUE ...]  (--ppo)
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from common import hold, parts, summary, training_source
+from common import hold, jitter_check, keep_robust, parts, summary, training_source
 
 from rxr_bench import envs
 from rxr_bench.budgets import get_budget
@@ -132,6 +137,7 @@ def main() -> None:
     parser.add_argument("--pose", type=float, default=0.0)
     parser.add_argument("--cap", type=float, default=0.0)
     parser.add_argument("--gravity", type=float, default=0.0)
+    parser.add_argument("--jitter", type=float, default=0.0)
     parser.add_argument("--seed", type=int, default=0, help="training seed (resets stay seed 0's)")
     parser.add_argument("ppo", nargs="*")
     args = parser.parse_intermixed_args()
@@ -151,6 +157,9 @@ def main() -> None:
         gait.PENALTY_CAP = args.cap
     budget = get_budget("small")
     source = training_source(sim)
+    if args.jitter > 0:
+        before = keep_robust(source, sim, jitter_check(args.jitter))
+        print(f"jitter {args.jitter}: {len(source.reset_states)} of {before} resets")
     if args.gravity > 0:
         ramp = args.gravity * args.steps
         source.gravity = lambda steps: STANDARD_GRAVITY * min(1.0, max(0, steps) / ramp)
@@ -169,7 +178,7 @@ def main() -> None:
     TRAINING["pose"] = 0.0
     gait.PENALTY_CAP = cap
     print(f"seed {args.seed} anchor {args.anchor} leak {args.leak} relative {args.relative} "
-          f"pose {args.pose} cap {args.cap or cap} gravity {args.gravity} "
+          f"pose {args.pose} cap {args.cap or cap} gravity {args.gravity} jitter {args.jitter} "
           f"{overrides}: {time.time() - started:.0f} s; "
           f"training return by eighths {means}")  # fmt: skip
     states = source.states()
@@ -177,8 +186,12 @@ def main() -> None:
     goals = np.tile([1.0, 0.0, 0.0, 0.0], (32, 1))
     own = Validator(task, sim, EvalSet("gait", "cube", "mujoco", states[pick], goals, "", 0))
     evaluation = Validator(task, sim, build_eval_set(sim, task, "cube", budget))
+    scores = [("own resets", own), ("evaluation set", evaluation)]
+    if args.jitter > 0:
+        robust = build_eval_set(sim, task, "cube", budget, also=jitter_check(args.jitter))
+        scores.append((f"jitter-robust set {robust.digest[:16]}", Validator(task, sim, robust)))
     policy = deterministic(net)
-    for name, score in (("own resets", own), ("evaluation set", evaluation)):
+    for name, score in scores:
         print(f"  {name} (return / drop / rotation): trained {summary(score(policy, 0))}, "
               f"hold {summary(score(hold, 0))}")  # fmt: skip
 
