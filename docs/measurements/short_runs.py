@@ -29,10 +29,18 @@ stays full for the rest (the evaluations run at full gravity, as always).
 With ``--jitter R`` training draws only the resets that also hold through two 10-s draws of
 setpoints redrawn every control period with std ``R`` rad (``common.jitter_check``), and the
 policy is scored on an evaluation set drawn from the evaluation trees' states that pass the
-same check, besides evaluation set v3.
+same check, besides evaluation set v3 (``--eval-jitter R`` scores there without narrowing the
+resets: the baseline of the same comparison).
+
+With ``--obs-noise S`` training's policy sees the joint angles and setpoints with Gaussian
+noise of std ``S`` rad added afresh every step (the hand, the reward and the critic see the
+true ones; scoring sees them noiseless), so the policy cannot key on the exact joint configuration
+of the training tree's grasps. With ``--envs N`` training steps ``N`` copies of
+``2048 / N`` steps per PPO iteration instead of 16 of 128 (the same batch, more resets).
 
 python docs/measurements/short_runs.py STEPS [--anchor K | --leak L | --relative] [--pose W]
-    [--cap P] [--gravity F] [--jitter R] [--seed S] [KEY=VALUE ...]  (--ppo)
+    [--cap P] [--gravity F] [--jitter R] [--eval-jitter R] [--obs-noise S] [--envs N]
+    [--seed S] [KEY=VALUE ...]  (--ppo)
 """
 
 from __future__ import annotations
@@ -57,8 +65,9 @@ from rxr_bench.task import ACTION_SCALE
 from rxr_bench.torch_env import RxrTorchEnv
 from rxr_bench.validation import Validator
 
-TRAINING = {"pose": 0.0}
-"""The training-only pose penalty's weight; main() sets it to 0 before scoring."""
+TRAINING = {"pose": 0.0, "obs_noise": 0.0}
+"""The training-only pose penalty's weight and observation noise; main() sets them to 0
+before scoring."""
 
 
 def start_relative(
@@ -128,6 +137,27 @@ def leak_setpoints(leak: float) -> None:
     start_relative(step_action, 1.0)
 
 
+def noisy_observations(std: float) -> None:
+    """Patch every EpisodeBatch: while ``TRAINING["obs_noise"]`` is set, the joint angles and
+    setpoints (the policy observation's first 30 inputs) carry Gaussian noise of std ``std``
+    rad, drawn afresh on every call."""
+    rng = np.random.default_rng(12345)
+    TRAINING["obs_noise"] = std
+    batch_class = envs.EpisodeBatch
+
+    def with_noise(function):
+        def wrapped(self):
+            observation = function(self)
+            if TRAINING["obs_noise"]:
+                noise = rng.normal(size=(len(observation), 30)) * TRAINING["obs_noise"]
+                observation[:, :30] += noise.astype(observation.dtype)
+            return observation
+
+        return wrapped
+
+    batch_class.observe = with_noise(batch_class.observe)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("steps", type=int)
@@ -138,6 +168,9 @@ def main() -> None:
     parser.add_argument("--cap", type=float, default=0.0)
     parser.add_argument("--gravity", type=float, default=0.0)
     parser.add_argument("--jitter", type=float, default=0.0)
+    parser.add_argument("--eval-jitter", type=float, default=0.0)
+    parser.add_argument("--obs-noise", type=float, default=0.0)
+    parser.add_argument("--envs", type=int, default=16)
     parser.add_argument("--seed", type=int, default=0, help="training seed (resets stay seed 0's)")
     parser.add_argument("ppo", nargs="*")
     args = parser.parse_intermixed_args()
@@ -148,6 +181,8 @@ def main() -> None:
     elif args.relative or args.pose:
         start_relative(lambda batch, actions: actions, 1.0, args.relative, args.relative)
     TRAINING["pose"] = args.pose
+    if args.obs_noise > 0:
+        noisy_observations(args.obs_noise)
     overrides = ppo_overrides(args.ppo)
     torch.manual_seed(args.seed)
     task, sim = parts()
@@ -163,22 +198,24 @@ def main() -> None:
     if args.gravity > 0:
         ramp = args.gravity * args.steps
         source.gravity = lambda steps: STANDARD_GRAVITY * min(1.0, max(0, steps) / ramp)
-    batch = envs.EpisodeBatch(task, sim, 16, "down", source, args.seed)
+    batch = envs.EpisodeBatch(task, sim, args.envs, "down", source, args.seed)
     env = RxrTorchEnv(batch, source, seed=args.seed, schedule_steps=args.steps)
     config = ppo_config(overrides)
     net = ActorCritic.for_batch(batch, config)
     checkpoint = Path(tempfile.mkdtemp()) / "checkpoint.pt"
-    trainer = PPOTrainer(env, net, config, args.steps, 128, 4, 1024, args.seed, checkpoint)
+    rollout = 2048 // args.envs
+    trainer = PPOTrainer(env, net, config, args.steps, rollout, 4, 1024, args.seed, checkpoint)
     started = time.time()
     trainer.train()
     returns = [row["mean_return"] for row in trainer.curve]
     eighth = max(1, len(returns) // 8)
     means = [round(float(np.nanmean(returns[i : i + eighth])), 1)
              for i in range(0, len(returns), eighth)]  # fmt: skip
-    TRAINING["pose"] = 0.0
+    TRAINING["pose"] = TRAINING["obs_noise"] = 0.0
     gait.PENALTY_CAP = cap
     print(f"seed {args.seed} anchor {args.anchor} leak {args.leak} relative {args.relative} "
           f"pose {args.pose} cap {args.cap or cap} gravity {args.gravity} jitter {args.jitter} "
+          f"obs noise {args.obs_noise} envs {args.envs} "
           f"{overrides}: {time.time() - started:.0f} s; "
           f"training return by eighths {means}")  # fmt: skip
     states = source.states()
@@ -187,8 +224,9 @@ def main() -> None:
     own = Validator(task, sim, EvalSet("gait", "cube", "mujoco", states[pick], goals, "", 0))
     evaluation = Validator(task, sim, build_eval_set(sim, task, "cube", budget))
     scores = [("own resets", own), ("evaluation set", evaluation)]
-    if args.jitter > 0:
-        robust = build_eval_set(sim, task, "cube", budget, also=jitter_check(args.jitter))
+    if args.jitter > 0 or args.eval_jitter > 0:
+        check = jitter_check(args.eval_jitter or args.jitter)
+        robust = build_eval_set(sim, task, "cube", budget, also=check)
         scores.append((f"jitter-robust set {robust.digest[:16]}", Validator(task, sim, robust)))
     policy = deterministic(net)
     for name, score in scores:
