@@ -53,8 +53,10 @@ from rxr_bench_plugins.hardware.dynamixel.target import DynamixelHand
 
 GAIT = load_task("gait")
 IDS = list(range(1, 16))
-FAST = {"homing_speed": 6.0}
-"""Homing at 6 rad/s, so the tests do not wait for the real 0.3 rad/s."""
+FAST = {"homing_speed": 6.0, "reply_wait_ms": 200.0}
+"""Homing at 6 rad/s, so the tests do not wait for the real 0.3 rad/s, and 0.2 s more
+for each status packet: the emulator is a process of its own, and on a busy 2-core CI
+machine it was descheduled for longer than the SDK's 34 ms (lost replies, December 21)."""
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -669,7 +671,7 @@ def test_evaluate_on_the_real_hand_target_through_the_cli(
         code = main(
             ["evaluate", str(smoke_run), "--target", "dynamixel",
              "--target-option", f"port={bus.port}", "--target-option", f"joint_map={joint_map}",
-             "--target-option", "homing_speed=6",
+             "--target-option", "homing_speed=6", "--target-option", "reply_wait_ms=200",
              "--target-option", "tracker=tests.test_dynamixel:ScriptedObject",
              "--trials", "1", "--trial-seconds", "1"]
         )  # fmt: skip

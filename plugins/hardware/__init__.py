@@ -42,6 +42,7 @@ DYNAMIXEL_OPTIONS = (
     Option("min_voltage", float, 10.0, "stop the trial below this input voltage (V)"),
     Option("max_voltage", float, 14.8, "stop the trial above this input voltage (V)"),
     Option("open_on_stop", bool, False, "open the hand slowly before the torque goes off"),
+    Option("reply_wait_ms", float, 0.0, "extra wait for a status packet (ms; 0 on a real bus)"),
     Option("touch", str, "none", "touch source: none, or a module:attribute factory"),
     Option("tracker", str, "operator", "revolutions: operator, or module:attribute (a tracker)"),
 )

@@ -44,9 +44,20 @@ class Bus:
     """One serial port to a chain of servos (protocol 2.0). ``names`` maps IDs to the joint
     names used in messages."""
 
-    def __init__(self, port: str, baudrate: int, names: Mapping[int, str] | None = None) -> None:
+    def __init__(
+        self,
+        port: str,
+        baudrate: int,
+        names: Mapping[int, str] | None = None,
+        reply_wait_ms: float = 0.0,
+    ) -> None:
         self.sdk = sdk()
         self.port_name, self.baudrate = port, baudrate
+        self.reply_wait_ms = float(reply_wait_ms)
+        """Extra time to wait for a status packet beyond the SDK's own allowance (its packet
+        time plus twice the USB latency timer, about 34 ms). 0 on a real bus: a servo that
+        has not answered by then has lost its reply. More for the emulator on a busy
+        machine, where the emulating process can be descheduled for longer than that."""
         self.names = dict(names or {})
         self.port: Any = None
         self.packets = self.sdk.PacketHandler(2.0)
@@ -66,6 +77,14 @@ class Bus:
             raise HardwareError(f"dynamixel: cannot open {self.port_name}: {exc}") from None
         if not opened:
             raise HardwareError(f"dynamixel: cannot open {self.port_name} at {self.baudrate} baud")
+        if self.reply_wait_ms > 0:
+            allowance = port.setPacketTimeout  # the SDK's, per packet length
+
+            def patient(packet_length: int) -> None:
+                allowance(packet_length)
+                port.packet_timeout += self.reply_wait_ms
+
+            port.setPacketTimeout = patient
         self.port = port
 
     def set_baudrate(self, baudrate: int) -> None:

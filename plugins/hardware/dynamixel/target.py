@@ -153,10 +153,14 @@ class DynamixelHand(HardwareTarget):
         open_on_stop: bool = False,
         touch: str = "none",
         tracker: str = "operator",
+        reply_wait_ms: float = 0.0,
         stdin: IO[str] | None = None,
         stdout: IO[str] | None = None,
     ) -> None:
         super().__init__(context.hand)
+        if not 0 <= reply_wait_ms <= 1000:
+            raise UsageError(f"reply_wait_ms must be within 0..1000 ms, got {reply_wait_ms}")
+        self.reply_wait_ms = float(reply_wait_ms)
         if not port:
             raise UsageError("the dynamixel target needs --target-option port=/dev/ttyUSB0")
         self.limits = DriveLimits(
@@ -215,6 +219,7 @@ class DynamixelHand(HardwareTarget):
             "velocity_limit": self.limits.velocity_limit,
             "torque_limit": self.limits.torque_limit,
             "watchdog": self.limits.watchdog,
+            "reply_wait_ms": self.reply_wait_ms,
             "touch": type(self.touch).__name__,
             "tracker": self.tracker,
             "object": self.context.object,
@@ -234,7 +239,7 @@ class DynamixelHand(HardwareTarget):
 
     # -- lifecycle -------------------------------------------------------------------------
     def connect(self) -> None:
-        self.bus = bus = Bus(self.port_name, self.baudrate, self.map.names)
+        self.bus = bus = Bus(self.port_name, self.baudrate, self.map.names, self.reply_wait_ms)
         bus.open()
         for servo in self.map.servos:
             model, error = bus.ping(servo.servo_id)
