@@ -29,6 +29,7 @@ from rxr_bench.hardware import (
     TrialResult,
     run_trials,
 )
+from rxr_bench_plugins.hardware.dynamixel.bus import Bus, BusError
 from rxr_bench_plugins.hardware.dynamixel.control_table import (
     CENTRE,
     FIELDS,
@@ -267,6 +268,26 @@ def test_bus_time_follows_the_return_delay_and_a_servo_at_another_baud_is_deaf()
         port.setBaudRate(57_600)
         assert ph.ping(port, 1)[:2] == (1020, sdk.COMM_SUCCESS)
         port.closePort()
+
+
+def test_a_reply_later_than_the_sdk_waits_is_lost_unless_reply_wait_ms_covers_it() -> None:
+    """A reply 80 ms late is lost to the SDK's own wait (about 34 ms), as on a real bus, and
+    read with ``reply_wait_ms`` 200, the emulator tests' allowance for a busy machine."""
+    with EmulatedBus([3]) as emulated:
+        for wait, answers in ((0.0, False), (200.0, True)):
+            bus = Bus(emulated.port, 1_000_000, {3: "f1_roll"}, reply_wait_ms=wait)
+            bus.open()
+            try:
+                bus.read(3, FIELDS["present_position"])  # on time either way
+                emulated.inject("late_reply", 3)
+                if answers:
+                    assert bus.read(3, FIELDS["present_position"])[0] > 0
+                else:
+                    with pytest.raises(BusError, match=r"lost reply from servo 3 \(f1_roll\)"):
+                        bus.read(3, FIELDS["present_position"])
+            finally:
+                bus.close()
+            time.sleep(0.1)  # the late reply of the first pass arrives before the second
 
 
 # -- connecting: configure, verify, start slowly -------------------------------------------

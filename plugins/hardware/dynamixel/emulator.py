@@ -33,7 +33,7 @@ What it models:
 - **bus timing**: a servo answers after its return delay plus the reply's bytes at the bus's
   baud rate (10 bits a byte); a servo set to another baud rate than the host's port does not
   hear the host at all (the host's rate is read from the pty's terminal settings);
-- **faults by option** (:meth:`XM430Emulator.inject`): lost or corrupt replies, a servo gone
+- **faults by option** (:meth:`XM430Emulator.inject`): lost, corrupt or late replies, a servo gone
   silent, overheating or a sagging supply after N seconds, a stalled joint (it stops moving,
   its current saturates, and after N seconds saturated it raises the overload error);
 - malformed packets (a length field below 3, a length beyond the protocol's, a bad checksum,
@@ -153,8 +153,11 @@ READ_ONLY = {
     for k in range(size)
 }  # fmt: skip
 RAM_DEFAULTS = [name for name, (address, *_rest) in TABLE.items() if address >= EEPROM_END]
-FAULTS = ("drop_reply", "corrupt_checksum", "silent", "overheat", "undervoltage", "stall",
-          "ignore_writes")  # fmt: skip
+FAULTS = ("drop_reply", "corrupt_checksum", "late_reply", "silent", "overheat", "undervoltage",
+          "stall", "ignore_writes")  # fmt: skip
+LATE_REPLY_SECONDS = 0.08
+"""How late a ``late_reply`` fault sends a reply: past the SDK's own wait (about 34 ms),
+within the test suite's longer one (``reply_wait_ms`` 200)."""
 
 
 def crc16(data: bytes) -> int:
@@ -464,8 +467,9 @@ class XM430Emulator:
         self.close()
 
     def inject(self, fault: str, servo_id: int, count: int = 1, after: float = 0.0) -> None:
-        """Faults, each on one servo: ``drop_reply`` / ``corrupt_checksum`` (its next
-        ``count`` replies lost / sent with a wrong CRC), ``silent`` (it never answers
+        """Faults, each on one servo: ``drop_reply`` / ``corrupt_checksum`` / ``late_reply``
+        (its next ``count`` replies lost / sent with a wrong CRC / sent LATE_REPLY_SECONDS
+        late), ``silent`` (it never answers
         again), ``overheat`` / ``undervoltage`` (its temperature passes its limit / its
         supply sags to 9 V, ``after`` seconds from now), ``stall`` (the joint stops moving
         ``after`` seconds from now; OVERLOAD_SECONDS with its current saturated raise the
@@ -619,6 +623,11 @@ class XM430Emulator:
                 lost.count -= 1
             self._record({"instruction": "fault", "fault": "drop_reply", "id": servo.get("id")})
             return delay, b""
+        late = next((f for f in servo.faults if f.kind == "late_reply" and f.count > 0), None)
+        if late is not None:
+            late.count -= 1
+            self._record({"instruction": "fault", "fault": "late_reply", "id": servo.get("id")})
+            delay += LATE_REPLY_SECONDS
         bad = next((f for f in servo.faults if f.kind == "corrupt_checksum" and f.count > 0), None)
         if bad is not None:
             bad.count -= 1
