@@ -127,14 +127,14 @@ class StabilityCheck:
         alive = np.ones(len(states), dtype=bool)
         start_height = sim.object_pose(states)[0][:, 2]
         current = states.copy()
-        remaining = self.periods(sim)
+        total = remaining = self.periods(sim)
         chunk = CHECK_CHUNK_PERIODS if early_exit else remaining
         while remaining > 0 and alive.any():
             count = min(chunk, remaining)
             index = np.flatnonzero(alive)
             held = np.repeat(targets[index, None], count, axis=1)
             if noise is not None:
-                done = self.periods(sim) - remaining
+                done = total - remaining
                 held = held + noise[index, done : done + count]
             result = sim.step(current[index], held)
             heights = np.nan_to_num(sim.object_pose(result.states)[0][..., 2], nan=-np.inf)

@@ -65,9 +65,14 @@ def keep_robust(source, sim, check) -> int:
     from rxr_bench.tree.holds import node_holds
 
     before = len(source.reset_states)
-    kept = []
-    for grown, nodes in zip(source.trees, source.kept, strict=True):
-        holds = node_holds(sim, grown.result.tree, grown.result.key, nodes, check, progress=True)
-        kept.append(grown.result.tree.states[nodes[holds]])
-    source.reset_states = np.concatenate(kept)
+    source.kept = [
+        nodes[node_holds(sim, grown.result.tree, grown.result.key, nodes, check, progress=True)]
+        for grown, nodes in zip(source.trees, source.kept, strict=True)
+    ]  # the source's per-tree kept nodes, narrowed as TreeResets narrows them
+    source.reset_states = np.concatenate(
+        [
+            grown.result.tree.states[kept]
+            for grown, kept in zip(source.trees, source.kept, strict=True)
+        ]
+    )
     return before

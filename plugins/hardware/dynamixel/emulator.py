@@ -469,11 +469,11 @@ class XM430Emulator:
     def inject(self, fault: str, servo_id: int, count: int = 1, after: float = 0.0) -> None:
         """Faults, each on one servo: ``drop_reply`` / ``corrupt_checksum`` / ``late_reply``
         (its next ``count`` replies lost / sent with a wrong CRC / sent LATE_REPLY_SECONDS
-        late), ``silent`` (it never answers
-        again), ``overheat`` / ``undervoltage`` (its temperature passes its limit / its
-        supply sags to 9 V, ``after`` seconds from now), ``stall`` (the joint stops moving
-        ``after`` seconds from now; OVERLOAD_SECONDS with its current saturated raise the
-        overload error), ``ignore_writes`` (writes to address ``count`` are acknowledged and
+        late), ``silent`` (it never answers again), ``overheat`` / ``undervoltage`` (its
+        temperature passes its limit / its supply sags to 9 V, ``after`` seconds from
+        now), ``stall`` (the joint stops moving ``after`` seconds from now;
+        OVERLOAD_SECONDS with its current saturated raise the overload error),
+        ``ignore_writes`` (writes to address ``count`` are acknowledged and
         never applied). Servos are named by their present ID."""
         if fault not in FAULTS:
             raise ValueError(f"unknown fault {fault!r}; valid: {', '.join(FAULTS)}")
