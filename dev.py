@@ -2,7 +2,7 @@
 """Set up the development environment and run the two project commands.
 
     python3 dev.py run    # the main job on the small default (creates .venv on first use)
-    python3 dev.py test   # lint, format check, the test suite, the benchmarks in short mode
+    python3 dev.py test   # lint, format check, the test suite (two workers), the short benchmarks
     python3 dev.py bench  # the speed benchmarks in full (ratios against same-run baselines)
 
 Each command is complete by itself on a fresh machine with nothing but Python 3.11: it creates
@@ -32,6 +32,11 @@ numerics library changes what a run computes."""
 
 # Pinned here rather than in pyproject.toml: an unpinned torch pulls a multi-GB CUDA build.
 EXTRA_REQUIREMENTS: list[str] = ["torch==2.13.0"]
+
+TEST_WORKERS = 2
+"""pytest-xdist workers for the suite (the CI machine's 2 cores). Measured on December 21:
+the suite took 643 s (110 s serial, then 532 s on two workers) against 761 s in one process
+before; most tests use both cores themselves, so two at a time run about half as fast."""
 
 MAIN_JOB = ["rxr-bench", "run", "--method", "rxr_ipt", "--task", "gait", "--object", "cube"]
 """The main job on the small default budget (about 20 minutes on 2 cores)."""
@@ -78,17 +83,30 @@ def tool(name: str) -> str:
     return str(BIN / name)
 
 
+def test_phases() -> list[list[str]]:
+    """The suite in two pytest sessions: the tests marked ``serial`` (timed against the wall
+    clock) alone, then the rest on TEST_WORKERS pytest-xdist workers, a module per worker
+    (tests/conftest.py groups them). One session when the machine has one core."""
+    workers = min(TEST_WORKERS, os.cpu_count() or 1)
+    if workers < 2:
+        return [[]]
+    return [["-m", "serial"], ["-m", "not serial", "-n", str(workers), "--dist", "loadgroup"]]
+
+
 def run_tests(extra: list[str]) -> int:
     for check in (["ruff", "check", "."], ["ruff", "format", "--check", "."]):
         code = call([tool(check[0]), *check[1:]])
         if code != 0:
             print(f"dev.py: {' '.join(check)} failed (exit {code})", file=sys.stderr)
             return code
-    code = call([tool("pytest"), *extra])
-    if code == 5:
-        print("dev.py: error: pytest collected no tests", file=sys.stderr)
-    if code != 0 or extra:  # with arguments, the caller chose what to run
-        return code
+    failed = 0
+    for phase in [extra] if extra else test_phases():  # with arguments, the caller chose
+        code = call([tool("pytest"), *phase])
+        if code == 5:
+            print("dev.py: error: pytest collected no tests", file=sys.stderr)
+        failed = failed or code  # every phase runs; the first failure is the exit status
+    if failed or extra:
+        return failed
     return run_benchmarks(short=True)
 
 

@@ -37,6 +37,19 @@ def working_tree_changes() -> set[str] | None:
     }  # fmt: skip
 
 
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    """Under ``pytest -n N --dist loadgroup`` (as ``python3 dev.py test`` runs the suite) a
+    module's tests stay on one worker, so its module fixtures (MuJoCo Warp's compiled
+    kernels, a module's runs) are made once; the tests of the PyBullet smoke run, in two
+    modules, share one worker and the run. Without xdist the marks do nothing. (Measured on
+    2 cores: 532 s for the parallel phase; tests spread one by one, with only the costly
+    fixtures' users kept together, took 560 s, as workers made the same things twice.)"""
+    for item in items:
+        fixtures = getattr(item, "fixturenames", ())
+        group = "pybullet_smoke_run" if "pybullet_smoke_run" in fixtures else item.module.__name__
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def no_files_in_the_working_tree() -> object:
     """Tests and the runs they start write only under temporary folders: anything new in
@@ -140,14 +153,16 @@ def plugin_module(name: str, **hooks: object) -> tuple[PluginOrigin, ModuleType]
 
 
 PYBULLET_SMOKE = [
-    "tree_nodes=20", "reset_nodes=8", "train_steps=512", "critic_steps=512", "eval_episodes=4",
-    "eval_tree_count=1", "eval_tree_nodes=30", "trial_seconds=3",
+    "tree_nodes=12", "reset_nodes=4", "num_envs=4", "rollout_steps=64", "minibatch=128",
+    "train_steps=256", "critic_steps=256", "eval_episodes=2", "eval_tree_count=1",
+    "eval_tree_nodes=12", "trial_seconds=2",
 ]  # fmt: skip
 """The smoke budget made smaller for the tests' PyBullet runs, whose physics is ~25x slower
 than MuJoCo's here: every stage still runs (tree, whole-episode checks, evaluation tree,
-IPT, PPO, evaluation, revolutions), on fewer states and steps. One list for every PyBullet
-test, so they share one PyBullet evaluation set in the suite's cache (its whole-episode
-checks were 34 s of a 103-s PyBullet smoke run)."""
+IPT, PPO, evaluation, revolutions), on a few states and one PPO iteration. One list for
+every PyBullet test, so they share one PyBullet evaluation set in the suite's cache. The
+whole-episode checks (20 s of physics per state) are most of the run: 27 of its 46 s
+(profiled; with 20-node and 30-node trees and 512 training steps it took 84 s)."""
 
 
 @pytest.fixture(scope="session", autouse=True)
@@ -155,8 +170,14 @@ def suite_cache(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path]:
     """One tree cache for the whole suite (``RXR_BENCH_CACHE``), never the user's: trees,
     evaluation sets and hold checks are keyed by what computes them, so tests that only
     need them share one copy (a smoke evaluation set is built once, not once per test).
-    Tests of the cache itself point ``RXR_BENCH_CACHE`` at folders of their own."""
-    cache = tmp_path_factory.mktemp("suite-cache")
+    Tests of the cache itself point ``RXR_BENCH_CACHE`` at folders of their own. Under
+    pytest-xdist the workers share it (the folder above each worker's own temporary folder):
+    the cache's locks let concurrent processes grow a tree once, as concurrent runs do."""
+    if os.environ.get("PYTEST_XDIST_WORKER"):
+        cache = tmp_path_factory.getbasetemp().parent / "suite-cache"
+        cache.mkdir(exist_ok=True)
+    else:
+        cache = tmp_path_factory.mktemp("suite-cache")
     previous = os.environ.get("RXR_BENCH_CACHE")
     os.environ["RXR_BENCH_CACHE"] = str(cache)
     yield cache

@@ -13,6 +13,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 
+import pytest
+
 from benchmarks import (
     test_env_speed,
     test_evaluation_speed,
@@ -24,6 +26,9 @@ from benchmarks import (
 from rxr_bench.envs import BatchedTaskEnv, EpisodeBatch
 from rxr_bench.ppo import PPOTrainer
 from rxr_bench.tree.grrt import Grower
+
+pytestmark = pytest.mark.serial  # ratios of timings: alone on the machine (on two busy
+# workers a 2x slowed environment step still measured 0.63 of bare rollout, floor 0.58)
 
 
 def slowed(owner: object, name: str, seconds: float) -> Callable[..., object]:

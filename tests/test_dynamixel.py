@@ -52,6 +52,8 @@ from rxr_bench_plugins.hardware.dynamixel.operator import OperatorMonitor
 from rxr_bench_plugins.hardware.dynamixel.setup_commands import main as hardware_main
 from rxr_bench_plugins.hardware.dynamixel.target import DynamixelHand
 
+pytestmark = pytest.mark.serial  # timed against the wall clock: alone on the machine
+
 GAIT = load_task("gait")
 IDS = list(range(1, 16))
 FAST = {"homing_speed": 6.0, "reply_wait_ms": 200.0}

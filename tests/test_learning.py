@@ -288,8 +288,10 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
     run's episodes also continue mid-way (the checkpoint falls inside them)."""
     env = {**os.environ, "RXR_BENCH_CACHE": str(shared_cache)}
     base = [str(SCRIPTS / "rxr-bench"), "run", "--method", "er", "--task", "gait",
-            "--object", "cube", "--budget", "smoke", "--set", "train_steps=4096",
-            *VALIDATES, "--no-progress", "--json"]  # fmt: skip
+            "--object", "cube", "--budget", "smoke", "--set", "train_steps=2048",
+            "--set", "validation_states=4", "--set", "validation_every=1024",
+            "--set", "eval_episodes=4", "--set", "trial_seconds=3",
+            "--no-progress", "--json"]  # fmt: skip
     whole, killed = tmp_path / "whole", tmp_path / "killed"
     done = subprocess.run([*base, "--out", str(whole)], env=env, capture_output=True,
                           text=True, timeout=300)  # fmt: skip
@@ -302,7 +304,7 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
             steps = torch.load(killed / "checkpoint.pt", weights_only=True)["steps"]
         except (OSError, RuntimeError, EOFError):
             steps = 0  # not written yet
-        if steps >= 2048:
+        if steps >= 1024:
             process.send_signal(signal.SIGSTOP)  # frozen, still holding the directory
             busy = subprocess.run(
                 [str(SCRIPTS / "rxr-bench"), "run", "--resume", str(killed), "--no-progress"],
@@ -314,20 +316,20 @@ def test_a_killed_run_resumes_exactly_as_if_never_interrupted(
         time.sleep(0.05)
     process.wait()
     assert process.returncode == -signal.SIGKILL, "the run finished before a checkpoint"
-    assert 2048 <= steps < 4096
+    assert 1024 <= steps < 2048
     assert json.loads((killed / "status.json").read_text())["status"] == "running"
     resumed = subprocess.run(
         [str(SCRIPTS / "rxr-bench"), "run", "--resume", str(killed), "--no-progress", "--json"],
         env=env, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert resumed.returncode == 0, resumed.stderr
-    assert json.loads(resumed.stdout)["train_steps_done"] == 4096
+    assert json.loads(resumed.stdout)["train_steps_done"] == 2048
     rows = _curve_without_wall_time(killed)
-    assert [int(float(r["steps"])) for r in rows] == list(range(512, 4096 + 1, 512))
+    assert [int(float(r["steps"])) for r in rows] == list(range(512, 2048 + 1, 512))
     assert rows == _curve_without_wall_time(whole)
     validation = (killed / "validation.csv").read_text()
     assert validation == (whole / "validation.csv").read_text()
-    assert validation.count("\n") == 1 + 3  # header; steps 0, 2048, 4096
+    assert validation.count("\n") == 1 + 3  # header; steps 0, 1024, 2048
     evaluation = json.loads((killed / "evaluation.json").read_text())
     assert evaluation == json.loads((whole / "evaluation.json").read_text())
 

@@ -37,9 +37,9 @@ def _sweep(out: Path, *extra: str, methods: str = "fi,er", objects: str = "cube,
 
 
 SMALLER = ("--set", "train_steps=1024", "--set", "eval_episodes=4", "--set", "trial_seconds=3")
-"""The grid's budget: smoke with fewer training steps, evaluation episodes and trial seconds
-(its runs' directories end in smoke+custom); what the grid test checks is the sweep, not
-the runs."""
+"""The sweeps' budget: smoke with fewer training steps, evaluation episodes and trial seconds
+(its runs' directories end in smoke+custom); what these tests check is the sweep, not the
+runs."""
 
 
 def _tables(path: Path, capsys: pytest.CaptureFixture[str]) -> list[dict]:
@@ -79,11 +79,11 @@ def test_a_grid_on_both_engines_gives_the_same_leaderboard(
 
 def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, env) -> None:
     out = tmp_path / "sweep"
-    command = [str(SCRIPTS / "rxr-bench"), *_sweep(out, "--workers", "1", methods="fi",
-                                                   objects="cube", seeds="0-1")]  # fmt: skip
+    grid = _sweep(out, "--workers", "1", *SMALLER, methods="fi", objects="cube", seeds="0-1")
+    command = [str(SCRIPTS / "rxr-bench"), *grid]
     process = subprocess.Popen(command, env=env, start_new_session=True,
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
-    first = out / "fi-gait-cube-mujoco-s0-smoke" / "evaluation.json"
+    first = out / "fi-gait-cube-mujoco-s0-smoke+custom" / "evaluation.json"
     # wait for what the sweep skips: the run's status, written after its evaluation
     deadline = time.monotonic() + 240
     while _status(first.parent) != "complete" and time.monotonic() < deadline:
@@ -99,7 +99,8 @@ def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, e
     assert statuses[0] == "skipped" and set(statuses.values()) <= {"skipped", "complete"}
     assert first.stat().st_mtime_ns == stamp  # not redone
     for seed in (1,):  # killed while it ran: resumed or redone
-        state = json.loads((out / f"fi-gait-cube-mujoco-s{seed}-smoke" / "status.json").read_text())
+        run = out / f"fi-gait-cube-mujoco-s{seed}-smoke+custom"
+        state = json.loads((run / "status.json").read_text())
         assert state["status"] == "complete"
 
 
@@ -110,7 +111,7 @@ def test_a_crashing_cell_is_reported_and_the_rest_complete(
     environment = {**env, "PYTHONPATH": str(site)}
     out = tmp_path / "sweep"
     result = subprocess.run(
-        [str(SCRIPTS / "rxr-bench"), *_sweep(out, "--workers", "2", "--retries", "1",
+        [str(SCRIPTS / "rxr-bench"), *_sweep(out, "--workers", "2", "--retries", "1", *SMALLER,
                                              methods="fi,crashing", objects="cube", seeds="0")],
         env=environment, capture_output=True, text=True, timeout=400,
     )  # fmt: skip
@@ -125,7 +126,7 @@ def test_a_crashing_cell_is_reported_and_the_rest_complete(
     assert by_method["fi"]["status"] == "complete"
     assert by_method["crashing"]["status"] == "failed" and by_method["crashing"]["attempts"] == 2
     # paths relative to the sweep's folder: the folder can be moved or shipped
-    assert by_method["fi"]["directory"] == "fi-gait-cube-mujoco-s0-smoke"
+    assert by_method["fi"]["directory"] == "fi-gait-cube-mujoco-s0-smoke+custom"
     assert (out / by_method["crashing"]["log"]).read_text() == log.read_text()
     assert by_method["crashing"]["log"].startswith("logs/")
 
