@@ -34,9 +34,10 @@ numerics library changes what a run computes."""
 EXTRA_REQUIREMENTS: list[str] = ["torch==2.13.0"]
 
 TEST_WORKERS = 2
-"""pytest-xdist workers for the suite (the CI machine's 2 cores). Measured on December 21:
-the suite took 643 s (110 s serial, then 532 s on two workers) against 761 s in one process
-before; most tests use both cores themselves, so two at a time run about half as fast."""
+"""pytest-xdist workers for the suite (the CI machine's 2 cores). Measured back to back on
+December 22, the same tests: 716 s (126 s serial, then 589 s on two workers) against 831 s
+in one process; most tests use both cores themselves, so two at a time run about half as
+fast each."""
 
 MAIN_JOB = ["rxr-bench", "run", "--method", "rxr_ipt", "--task", "gait", "--object", "cube"]
 """The main job on the small default budget (about 20 minutes on 2 cores)."""

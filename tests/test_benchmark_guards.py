@@ -27,8 +27,8 @@ from rxr_bench.envs import BatchedTaskEnv, EpisodeBatch
 from rxr_bench.ppo import PPOTrainer
 from rxr_bench.tree.grrt import Grower
 
-pytestmark = pytest.mark.serial  # ratios of timings: alone on the machine (on two busy
-# workers a 2x slowed environment step still measured 0.63 of bare rollout, floor 0.58)
+pytestmark = pytest.mark.serial  # ratios of timings: alone on the machine (beside another
+# worker, a 0.05-s sleep per environment step still measured 0.63 of bare rollout, floor 0.58)
 
 
 def slowed(owner: object, name: str, seconds: float) -> Callable[..., object]:
