@@ -40,7 +40,7 @@ def read_checkpoint(path: Path, resume: bool = False) -> dict[str, Any]:
     if not path.exists():
         raise CheckpointError(f"{path} does not exist: {_start_over(path)}")
     try:
-        state = torch.load(path, weights_only=True)
+        state = torch.load(path, weights_only=True, map_location="cpu")  # any device's
     except (RuntimeError, EOFError, OSError, ValueError, zipfile.BadZipFile,
             pickle.UnpicklingError) as exc:  # fmt: skip
         reason = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__

@@ -140,14 +140,16 @@ class GaussianActor(nn.Module):
         if config.final_std > 0:  # scheduled by the trainer (PPOTrainer.schedule_std)
             self.log_std.requires_grad_(False)
         self.limit = config.action_limit
-        self.turns: torch.Tensor | None = None
-        self.backs: torch.Tensor | None = None
+        turns = backs = None  # buffers (not saved: the task's), so .to() moves them
         if config.finger_symmetry:
             if symmetry is None:
                 raise UsageError("finger_symmetry needs a task whose observation the hand's "
                                  "rotation relabels (gait); this one has none")  # fmt: skip
-            turns, backs = symmetry_group(symmetry)
-            self.turns, self.backs = torch.from_numpy(turns), torch.from_numpy(backs)
+            turns, backs = (torch.from_numpy(group) for group in symmetry_group(symmetry))
+        self.turns: torch.Tensor | None
+        self.backs: torch.Tensor | None
+        self.register_buffer("turns", turns, persistent=False)
+        self.register_buffer("backs", backs, persistent=False)
         last = self.net[-1]
         with torch.no_grad():
             last.weight.mul_(config.actor_output_gain)
@@ -261,6 +263,16 @@ class ActorCritic:
             track_traj_ids=False,
         )
 
+    @property
+    def device(self) -> torch.device:
+        return self.actor.log_std.device
+
+    def to(self, device: torch.device | str) -> ActorCritic:
+        """Both networks (parameters and normalisation statistics) on ``device``."""
+        self.actor.to(device)
+        self.critic.to(device)
+        return self
+
     def value_module(self) -> ValueOperator:
         return ValueOperator(self.critic, in_keys=["critic_observation"])
 
@@ -277,7 +289,8 @@ def deterministic(net: ActorCritic) -> Callable[[np.ndarray], np.ndarray]:
 
     @torch.no_grad()
     def policy(observations: np.ndarray) -> np.ndarray:
-        return net.actor.mean_action(torch.from_numpy(observations)).numpy()
+        observations = torch.from_numpy(observations).to(net.device)
+        return net.actor.mean_action(observations).cpu().numpy()
 
     return policy
 
@@ -290,10 +303,10 @@ class EpisodeTracker:
         self.lengths = np.zeros(n, dtype=int)
 
     def update(self, batch: TensorDictBase) -> list[dict[str, float]]:
-        reward = batch.get(("next", "reward")).squeeze(-1).numpy()
-        done = batch.get(("next", "done")).squeeze(-1).numpy()
-        success = batch.get(("next", "success")).squeeze(-1).numpy()
-        rotation = batch.get(("next", "rotation_z")).squeeze(-1).numpy()
+        reward = batch.get(("next", "reward")).squeeze(-1).cpu().numpy()
+        done = batch.get(("next", "done")).squeeze(-1).cpu().numpy()
+        success = batch.get(("next", "success")).squeeze(-1).cpu().numpy()
+        rotation = batch.get(("next", "rotation_z")).squeeze(-1).cpu().numpy()
         finished = []
         for t in range(reward.shape[1]):
             self.returns += reward[:, t]
@@ -374,7 +387,7 @@ class PPOTrainer:
         validator: Callable[[Any, int], dict[str, float]] | None = None,
         validate_every: int = 0,
     ) -> None:
-        self.env, self.net, self.config = env, net, config
+        self.env, self.net, self.config = env, net.to(env.device), config  # nets beside the env
         self.total_steps = total_steps
         self.frames_per_batch = env.batch.n * rollout_steps
         self.epochs, self.minibatch = epochs, minibatch

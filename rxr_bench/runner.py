@@ -55,7 +55,10 @@ from rxr_bench.protocols import evaluate_protocols, load_protocols
 from rxr_bench.recording import Recorder
 from rxr_bench.reference import Policy, reference_policy
 from rxr_bench.resets import ResetSource
+from rxr_bench.resident_env import ResidentEpisodeBatch, ResidentTorchEnv, offers_resident_worlds
 from rxr_bench.resolve import ResolvedRun, RunRequest, resolve_run
+from rxr_bench.simulator import Simulator
+from rxr_bench.task import Task
 from rxr_bench.torch_env import RxrTorchEnv
 from rxr_bench.validation import Validator
 
@@ -344,8 +347,7 @@ class Run:
                         "options": source_options,
                     },
                 )
-            batch = EpisodeBatch(task, sim, budget.num_envs, "down", source, request.seed)
-            env = RxrTorchEnv(batch, source, seed=request.seed, schedule_steps=budget.train_steps)
+            batch, env = self._training_env(task, sim, budget, source, request.seed)
             config = ppo_config(self.config()["ppo"])
             net = ActorCritic.for_batch(batch, config)
             trainer = PPOTrainer(
@@ -404,6 +406,26 @@ class Run:
         last_row = trainer.curve[-1] if trainer.curve else None
         return self._summary(request, budget, evaluation, trainer.steps, trainer.wall_time(),
                              last_row)  # fmt: skip
+
+    def _training_env(
+        self, task: Task, sim: Simulator, budget: Budget, source: ResetSource, seed: int
+    ) -> tuple[EpisodeBatch | ResidentEpisodeBatch, RxrTorchEnv]:
+        """The training environment: on the simulator's device when it keeps worlds there
+        and the task can be scored there (:mod:`rxr_bench.resident_env`), else on the host.
+        Recorded in ``environment.json``."""
+        schedule = budget.train_steps
+        if offers_resident_worlds(sim, task):
+            resident = ResidentEpisodeBatch(task, sim, budget.num_envs, "down", source)
+            env: RxrTorchEnv = ResidentTorchEnv(resident, source, seed, schedule)
+            batch: EpisodeBatch | ResidentEpisodeBatch = resident
+            kind = "resident"
+        else:
+            batch = EpisodeBatch(task, sim, budget.num_envs, "down", source, seed)
+            env = RxrTorchEnv(batch, source, seed=seed, schedule_steps=schedule)
+            kind = "host"
+        description = {"kind": kind, "device": str(env.device), "copies": budget.num_envs}
+        write_json(self.directory / "environment.json", description)
+        return batch, env
 
     def _summary(self, request: RunRequest, budget: Budget, evaluation: dict[str, Any],
                  steps: int, seconds: float, last_row: dict | None) -> dict[str, Any]:  # fmt: skip

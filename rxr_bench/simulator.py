@@ -18,7 +18,7 @@ import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field, replace
 from functools import cached_property
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +27,9 @@ from rxr_bench.geometry import ObjectGeometry
 from rxr_bench.grasp import CLOSE_TIME, SETTLE_TIME, GraspDesign, design_grasp, placed
 from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.numeric import finite
+
+if TYPE_CHECKING:
+    from rxr_bench.device_readout import ResidentWorlds
 
 STANDARD_GRAVITY = -9.81
 """z component of gravity, palm down (m/s²)."""
@@ -217,6 +220,15 @@ class Simulator(ABC):
         """How many states one step advances for about the cost of one (the CPU engine's
         threads, a GPU's thousands of worlds): the G-RRT holds that many candidates at once."""
         return max(1, int(getattr(self, "nthread", 1)))
+
+    def resident(self, n: int) -> ResidentWorlds:
+        """``n`` worlds kept on this engine's device between control periods, for the
+        resident environment (:mod:`rxr_bench.resident_env`); engines that step states from
+        the host only (the default) say so."""
+        raise UsageError(
+            f"simulator {self.name} keeps no worlds on a device (it steps host states); "
+            "the resident environment needs mujoco_warp"
+        )
 
     def close(self) -> None:  # noqa: B027 - optional hook
         """Release engine resources (threads, clients, processes)."""

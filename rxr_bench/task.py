@@ -22,6 +22,7 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -29,6 +30,12 @@ from rxr_bench.grasp import DROP_MARGIN
 from rxr_bench.numeric import finite
 from rxr_bench.rotations import quat_angle, quat_conjugate, quat_multiply
 from rxr_bench.simulator import Readout
+
+if TYPE_CHECKING:
+    import torch
+
+    from rxr_bench.device_readout import DeviceReadout
+    from rxr_bench.resident_env import DeviceEpisodes
 
 ACTION_SCALE = 0.15
 """Largest setpoint change per control step (rad), for an action of magnitude 1. Equal to the
@@ -282,6 +289,21 @@ class Task(ABC):
         dt: float,
     ) -> tuple[np.ndarray, np.ndarray]:
         """(reward, success) for one step; ``episodes.previous_error`` is still Δ_{t-1}."""
+
+    device_reward_support: bool = False
+    """The task scores steps in torch on a device (:meth:`device_reward`), so the resident
+    environment (:mod:`rxr_bench.resident_env`) can train it without the host."""
+
+    def device_reward(
+        self, readout: DeviceReadout, episodes: DeviceEpisodes, turn: torch.Tensor, dt: float
+    ) -> torch.Tensor:
+        """:meth:`reward` in torch on the device of ``readout`` (the step's reward; a task
+        with ``device_reward_support`` implements it and :meth:`device_drop_reward`)."""
+        raise NotImplementedError(f"task {self.name} has no device reward")
+
+    def device_drop_reward(self, episodes: DeviceEpisodes) -> torch.Tensor:
+        """:meth:`drop_reward` in torch."""
+        raise NotImplementedError(f"task {self.name} has no device reward")
 
 
 class GoalTask(Task):

@@ -32,7 +32,8 @@ class RxrTorchEnv(EnvBase):
         seed: int = 0,
         schedule_steps: int | None = None,
     ):
-        super().__init__(batch_size=torch.Size([batch.n]), device="cpu")
+        device = getattr(batch, "device", "cpu")  # a resident batch's (resident_env.py)
+        super().__init__(batch_size=torch.Size([batch.n]), device=device)
         self.batch = batch
         self.reset_source = reset_source
         self.rng = np.random.default_rng(seed)
@@ -45,9 +46,12 @@ class RxrTorchEnv(EnvBase):
             critic_observation=Unbounded(shape=(n, batch.critic_size), dtype=torch.float32),
             **{key: Unbounded(shape=(n, 1), dtype=torch.float32) for key in INFO_KEYS},
             shape=(n,),
+            device=device,
         )
-        self.action_spec = Bounded(-1.0, 1.0, shape=(n, batch.n_joints), dtype=torch.float32)
-        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32)
+        self.action_spec = Bounded(
+            -1.0, 1.0, shape=(n, batch.n_joints), dtype=torch.float32, device=device
+        )
+        self.reward_spec = Unbounded(shape=(n, 1), dtype=torch.float32, device=device)
         self._continue = False
         """Set by :meth:`load_state_dict`: the next full reset continues the restored episodes."""
         self._apply_schedules()

@@ -8,16 +8,24 @@ bounds, never bit for bit; repeat and restore on one device are bit for bit. Wit
 from __future__ import annotations
 
 import importlib.util
+import json
 import os
 
 import numpy as np
 import pytest
+import torch
 
 from rxr_bench.build import build_simulator
 from rxr_bench.checks import run_sim_checks
+from rxr_bench.control import setpoint_profile
+from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
+from rxr_bench.ppo import ActorCritic, PPOTrainer
+from rxr_bench.ppo_config import PPOConfig
+from rxr_bench.resident_env import ResidentEpisodeBatch, ResidentTorchEnv, offers_resident_worlds
 from rxr_bench.simulator import PhysicsParams
+from rxr_bench.torch_env import RxrTorchEnv
 
 if importlib.util.find_spec("mujoco_warp") is None:
     if os.environ.get("CI"):
@@ -170,3 +178,107 @@ def test_an_overflowing_world_is_reported_diverged_and_counted() -> None:
     assert np.isnan(result.states).all()
     counted = {k: v for k, v in tight.warning_counts().items() if k.startswith("overflow_")}
     assert counted and min(counted.values()) >= 2, counted
+
+
+# -- the resident environment: the worlds stay on the device between control periods ------
+
+
+def test_a_periods_setpoint_profile_on_the_device_is_the_host_profile() -> None:
+    """The servo limits' profile (velocity limit and latency), computed in torch for one
+    period, is :func:`setpoint_profile`'s to the bit."""
+    from rxr_bench_plugins.simulators.mujoco_warp_resident import period_profile
+
+    rng = np.random.default_rng(5)
+    setpoint, target, new = (rng.normal(0, 0.5, (4, 15)) for _ in range(3))
+    for limit, latency in ((float("inf"), 0), (0.6, 0), (0.6, 25), (3.0, 50)):
+        host = setpoint_profile(setpoint, target, new[:, None], 50, 0.002, limit, latency)
+        device = period_profile(*map(torch.from_numpy, (setpoint, target, new)), 50, 0.002,
+                                limit, latency)  # fmt: skip
+        assert np.array_equal(device.numpy(), host[:, 0]), (limit, latency)
+
+
+def test_the_resident_environment_steps_as_the_host_path(engines) -> None:
+    """From the same states with the same actions, with drops and a partial reset on the
+    way, the resident batch's rewards, observations, terminations and states are the host
+    batch's (on one device the physics is the same program, and the readout's forward pass
+    starts from a zeroed warm start as the host's does: without that, the fingertip forces
+    in the critic's observation differ by ~5e-4 N)."""
+    cpu, warp = engines
+    task = load_task("gait")
+    walked, _ = noisy_walk(cpu, batch=4, periods=1, seed=6)
+    starts = warp.step(walked, warp.hand.clip_to_ranges(walked[:, None, warp._target] + 0.05))
+    starts = starts.states[:, 0]
+    host, resident = EpisodeBatch(task, warp, 4), ResidentEpisodeBatch(task, warp, 4)
+    for batch in (host, resident):
+        batch.reset(np.arange(4), np.random.default_rng(0), starts)
+    rng = np.random.default_rng(7)
+    dropped = 0
+    for step in range(8):
+        if step == 4:  # copies 1 and 3 start new episodes from other states
+            for batch in (host, resident):
+                batch.reset(np.array([1, 3]), np.random.default_rng(0), starts[[0, 2]])
+        actions = rng.normal(0, 0.6, (4, 15)).clip(-1, 1)
+        actions[0] = -1.0  # copy 0 opens its hand: drops
+        reward, info = host.step(actions)
+        device_reward, device_info = resident.step(torch.from_numpy(actions))
+        np.testing.assert_allclose(device_reward.numpy(), reward, rtol=0, atol=1e-9)
+        for key in ("dropped", "terminated", "truncated"):
+            assert np.array_equal(device_info[key].numpy(), info[key]), key
+        np.testing.assert_allclose(device_info["rotation_z"].numpy(), info["rotation_z"],
+                                   atol=1e-9)  # fmt: skip
+        np.testing.assert_allclose(resident.observe().numpy(), host.observe(), atol=1e-6)
+        np.testing.assert_allclose(resident.critic_observe().numpy(), host.critic_observe(),
+                                   atol=1e-6)  # fmt: skip
+        np.testing.assert_allclose(resident.states, host.states, atol=1e-9)
+        dropped += int(info["dropped"].sum())
+        done = np.flatnonzero(info["terminated"])
+        for batch in (host, resident):
+            batch.reset(done, np.random.default_rng(step), starts[done])
+    assert dropped > 0  # the drop rule and the drop reward were compared too
+
+
+def test_only_device_scored_tasks_train_on_resident_worlds(engines) -> None:
+    cpu, warp = engines
+    gait, g2r = load_task("gait"), load_task("g2r")
+    assert offers_resident_worlds(warp, gait)
+    assert not offers_resident_worlds(cpu, gait) and not offers_resident_worlds(warp, g2r)
+    with pytest.raises(UsageError, match="task g2r cannot be scored on a device"):
+        ResidentEpisodeBatch(g2r, warp, 2)
+    with pytest.raises(UsageError, match="simulator mujoco keeps no worlds on a device"):
+        cpu.resident(2)
+
+
+def test_ppo_on_the_resident_environment_trains_what_the_host_path_trains(engines, tmp_path):
+    """torchrl's collector and PPO run on the resident environment; a resident run stopped
+    after its first iteration and resumed from the checkpoint ends, weight for weight and
+    state for state, where an uninterrupted run on the host path ends (on one device): so
+    the resident path trains the same policy, and its state, its worlds included, goes
+    through the checkpoint."""
+    _, warp = engines
+    task = load_task("gait")
+    config = PPOConfig(hidden=(16,))
+
+    def trainer(path, steps: int, host: bool = False) -> PPOTrainer:
+        if host:
+            env = RxrTorchEnv(EpisodeBatch(task, warp, 4), None, seed=3)
+        else:
+            env = ResidentTorchEnv(ResidentEpisodeBatch(task, warp, 4), None, seed=3)
+        torch.manual_seed(0)  # the same initial weights, as a run seeds them
+        net = ActorCritic.create(35, task.critic_size(15, 5), 15, config)
+        return PPOTrainer(env, net, config, steps, 4, 1, 8, seed=3, checkpoint=path)
+
+    whole = trainer(tmp_path / "host.pt", 32, host=True)
+    whole.train()
+    first = trainer(tmp_path / "resident.pt", 16)
+    first.train()
+    resumed = trainer(tmp_path / "resident.pt", 32)
+    resumed.load()
+    resumed.train()
+    assert isinstance(resumed.env, ResidentTorchEnv) and whole.steps == resumed.steps == 32
+    rows = lambda t: [{k: v for k, v in row.items() if k != "wall_time"} for row in t.curve]  # noqa: E731
+    assert json.dumps(rows(resumed)) == json.dumps(rows(whole))  # NaN where no episode ended
+    assert any(row["episodes"] > 0 for row in rows(whole))  # an episode's end went through
+    assert np.array_equal(resumed.env.batch.states, whole.env.batch.states)
+    after = lambda t: t.net.actor.net[-1].weight.detach()  # noqa: E731
+    assert torch.equal(after(resumed), after(whole))
+    assert not torch.equal(after(whole), after(trainer(tmp_path / "fresh.pt", 32)))

@@ -182,7 +182,8 @@ def clone(
     order = np.random.default_rng(seed).permutation(len(observations))
     held = order[: max(1, len(order) // HELD_OUT)]
     train = order[len(held) :] if len(order) > len(held) else held
-    obs, target = torch.from_numpy(observations), torch.from_numpy(labels)
+    device = actor.log_std.device  # the trainer's (a resident environment's device)
+    obs, target = torch.from_numpy(observations).to(device), torch.from_numpy(labels).to(device)
     actor.update_norm(obs[train])
     train_obs, train_target = obs[train], target[train]
     held_obs, held_target = obs[held], target[held]
@@ -264,7 +265,7 @@ class ImitationPretraining(Pretrainer):
             collector.shutdown()
         obs = torch.cat(observations, dim=1)  # [copies, steps, features]
         target = torch.cat(targets, dim=1)
-        held = torch.arange(env.batch.n) % 5 == 0
+        held = torch.arange(env.batch.n, device=obs.device) % 5 == 0
         train_obs, train_target = (
             obs[~held].reshape(-1, obs.shape[-1]),
             target[~held].reshape(-1, 1),

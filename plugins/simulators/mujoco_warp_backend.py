@@ -134,6 +134,13 @@ class MujocoWarpSimulator(MjcfSimulator):
         one world does (on the CPU device too, where launches dominate)."""
         return 1 << 20
 
+    def resident(self, n: int, graph: bool | None = None) -> Any:
+        """``n`` worlds kept on the device between control periods (``WarpWorlds``; on a
+        CUDA device each period one captured graph unless ``graph`` is False)."""
+        from rxr_bench_plugins.simulators.mujoco_warp_resident import WarpWorlds
+
+        return WarpWorlds(self, n, graph)
+
     # -- the device model follows the host model ----------------------------------------
     def _apply_gravity(self) -> None:
         super()._apply_gravity()

@@ -51,6 +51,8 @@ Checked against a prototype's failure modes (tests/test_tasks.py replays each):
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 from rxr_bench.errors import UsageError
@@ -58,6 +60,12 @@ from rxr_bench.hand import HAND
 from rxr_bench.numeric import finite
 from rxr_bench.simulator import Readout
 from rxr_bench.task import DROP_PENALTY, MIN_TIPS_FOR_GRASP, EpisodeVars, Task
+
+if TYPE_CHECKING:
+    import torch
+
+    from rxr_bench.device_readout import DeviceReadout
+    from rxr_bench.resident_env import DeviceEpisodes
 
 ROTATION_CLIP = 0.06
 """rad per step: rotation rate is rewarded up to 0.6 rad/s (the paper's real hand turned at
@@ -135,3 +143,30 @@ class Gait(Task):
         )
         reward = rotation + ALIVE * held - np.minimum(penalty, PENALTY_CAP)
         return reward, np.zeros(len(reward), dtype=bool)
+
+    # -- the same in torch, for the resident environment (rxr_bench.resident_env) ----------
+    device_reward_support = True
+
+    def device_drop_reward(self, episodes: DeviceEpisodes) -> torch.Tensor:
+        remaining = (self.episode_steps - episodes.steps - 1).clamp(min=0)
+        return DROP_PENALTY - PENALTY_CAP * remaining.double()
+
+    def device_reward(
+        self, readout: DeviceReadout, episodes: DeviceEpisodes, turn: torch.Tensor, dt: float
+    ) -> torch.Tensor:
+        import torch
+
+        rate = turn.clamp(-ROTATION_CLIP, ROTATION_CLIP) / dt
+        target = episodes.speed_target
+        rotation = W_ROTATION * torch.where(target > 0, target - (rate - target).abs(), rate)
+        held = (readout.tip_contact.sum(-1) >= MIN_TIPS_FOR_GRASP).double()
+        speed = torch.linalg.vector_norm(readout.object_linvel.nan_to_num(), dim=-1)
+        drift = torch.linalg.vector_norm(
+            (readout.object_pos - episodes.initial_pos).nan_to_num(), dim=-1
+        )
+        penalty = (
+            W_VELOCITY * speed
+            + W_DRIFT * (drift - DRIFT_FREE).clamp(min=0.0)
+            + W_NON_TIP * readout.non_tip_contact.clamp(max=3)
+        )
+        return rotation + ALIVE * held - penalty.clamp(max=PENALTY_CAP)
