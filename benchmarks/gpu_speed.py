@@ -12,11 +12,15 @@ The figures the GPU physics issue asks for, each with its goal:
   drawn together (``TreeParams.batch``: the paper's 16 x 1024 parallel samples, another
   tree, the width a GPU can use) (goal: 100x the CPU backend's);
 - ``environment``: environment steps/s of the batched gait environment (random actions,
-  fixed-grasp resets, readout every step, as PPO collects) at each copy count;
-- ``ppo``: PPO environment steps/s of whole training iterations (collection and updates,
-  torch on the CPU) at the largest copy count, and the wall time of the paper's gait
-  budget (convergence within 50M steps, the paper's fig. 5) projected from it (goal:
-  under an hour on one GPU).
+  fixed-grasp resets, readout every step, as PPO collects) at each copy count, on the host
+  path (states up and results down every period) and resident (the worlds, readouts,
+  rewards and observations on the device: :mod:`rxr_bench.resident_env`; on a CUDA device
+  each period one captured CUDA graph);
+- ``ppo``: PPO environment steps/s of whole training iterations (collection and updates)
+  at the largest copy count, resident (the networks on the device too, as a run trains on
+  ``mujoco_warp``) and on the host path, and the wall time of the paper's gait budget
+  (convergence within 50M steps, the paper's fig. 5) projected from the resident rate
+  (goal: under an hour on one GPU).
 
 Without a CUDA device it runs on Warp's CPU device: ``--quick`` sizes check that the
 script works, not the speed (the CPU engine is far faster there). The JSON report is
@@ -91,32 +95,53 @@ def grrt(sim, nodes: int, kmax: int, batch: int = 1) -> float:
     return grower.grow(nodes + 1)[2].nodes_per_second
 
 
-def environment(sim, copies: int, periods: int = 5) -> float:
+def environment(sim, copies: int, periods: int = 5, resident: bool = False) -> float:
+    """Environment steps/s of the batched gait environment: on the host path, or with
+    ``resident`` on the simulator's device (:mod:`rxr_bench.resident_env`; actions drawn
+    there too)."""
+    import torch
+
+    from rxr_bench.resident_env import ResidentEpisodeBatch
+
     task = load_task("gait")
     source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=0)
-    batch = EpisodeBatch(task, sim, copies, "down", source)
     rng = np.random.default_rng(0)
+    if resident:
+        batch = ResidentEpisodeBatch(task, sim, copies, "down", source)
+        draw = lambda: torch.rand(copies, 15, device=batch.device) * 0.2 - 0.1  # noqa: E731
+    else:
+        batch = EpisodeBatch(task, sim, copies, "down", source)
+        draw = lambda: rng.uniform(-0.1, 0.1, (copies, 15))  # noqa: E731
     batch.reset(np.arange(copies), rng)
 
     def run() -> None:
         for _ in range(periods):
-            batch.step(rng.uniform(-0.1, 0.1, (copies, 15)))
+            batch.step(draw())
+        if resident and batch.device.type == "cuda":
+            torch.cuda.synchronize()
 
     return copies * periods / best_of(run, rounds=2)
 
 
-def ppo(sim, copies: int, rollout_steps: int) -> float:
+def ppo(sim, copies: int, rollout_steps: int, resident: bool = False) -> float:
+    """PPO environment steps/s of two whole iterations (collection and updates), the
+    networks beside the environment (on the device with ``resident``)."""
     import torch
 
     from rxr_bench.ppo import ActorCritic, PPOTrainer
     from rxr_bench.ppo_config import PPOConfig
+    from rxr_bench.resident_env import ResidentEpisodeBatch, ResidentTorchEnv
     from rxr_bench.torch_env import RxrTorchEnv
 
     torch.set_num_threads(max(1, (os.cpu_count() or 1)))
     task = load_task("gait")
     source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=0)
-    batch = EpisodeBatch(task, sim, copies, "down", source)
-    env = RxrTorchEnv(batch, source, seed=0)
+    if resident:
+        batch = ResidentEpisodeBatch(task, sim, copies, "down", source)
+        env: RxrTorchEnv = ResidentTorchEnv(batch, source, seed=0)
+    else:
+        batch = EpisodeBatch(task, sim, copies, "down", source)
+        env = RxrTorchEnv(batch, source, seed=0)
     config = PPOConfig()
     net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
     frames = copies * rollout_steps
@@ -165,19 +190,23 @@ def measure(device: str, quick: bool) -> dict[str, Any]:
     report["environment"] = {
         "cpu_steps_per_s": environment(cpu, plan["envs"][0]),
         "warp_steps_per_s": {c: environment(warp, c) for c in plan["envs"]},
+        "warp_resident_steps_per_s": {c: environment(warp, c, resident=True) for c in plan["envs"]},
     }
     print(f"environment steps/s: {report['environment']}", flush=True)
-    rate = ppo(warp, plan["ppo_envs"], plan["ppo_steps"])
+    host_rate = ppo(warp, plan["ppo_envs"], plan["ppo_steps"])
+    rate = ppo(warp, plan["ppo_envs"], plan["ppo_steps"], resident=True)
     cpu_rate = ppo(cpu, 16, plan["ppo_steps"])
     report["ppo"] = {
         "copies": plan["ppo_envs"],
         "warp_env_steps_per_s": rate,
+        "warp_host_path_env_steps_per_s": host_rate,
         "cpu_env_steps_per_s_16_copies": cpu_rate,
         "paper_gait_steps": PAPER_GAIT_STEPS,
         "paper_gait_hours_warp": PAPER_GAIT_STEPS / rate / 3600,
         "paper_gait_hours_cpu": PAPER_GAIT_STEPS / cpu_rate / 3600,
     }
-    print(f"PPO env steps/s: warp {rate:,.0f} ({plan['ppo_envs']} copies), cpu {cpu_rate:,.0f}")
+    print(f"PPO env steps/s: warp resident {rate:,.0f}, host path {host_rate:,.0f} "
+          f"({plan['ppo_envs']} copies), cpu {cpu_rate:,.0f}")  # fmt: skip
     best = max(warp_physics.values())
     report["verdict"] = {
         "physics_steps_per_s": best >= GOALS["physics_steps_per_s"],

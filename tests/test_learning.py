@@ -91,6 +91,9 @@ def test_every_method_completes_the_smoke_budget_on_mujoco(
     engine = {"name": "mujoco", "mujoco": mujoco.__version__}  # the release it ran
     assert json.loads((run.directory / "simulator.json").read_text()) == engine
     assert json.loads((run.directory / "evaluation.json").read_text())["engine"] == engine
+    copies = get_budget("smoke").num_envs  # the CPU engine trains on the host path
+    trained_on = {"kind": "host", "device": "cpu", "copies": copies}
+    assert json.loads((run.directory / "environment.json").read_text()) == trained_on
     if method.endswith("ipt"):
         figures = json.loads((run.directory / "pretraining.json").read_text())
         assert figures["bc_heldout_after"] <= figures["bc_heldout_before"]

@@ -22,6 +22,8 @@ them one by one, as the CPU device always does.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 import mujoco_warp as mjw
@@ -83,6 +85,7 @@ class WarpWorlds:
         with wp.ScopedDevice(sim.device):
             self.data = mjw.make_data(model, nworld=self.n, nconmax=sim.nconmax, njmax=sim.njmax)
             self._controls = wp.zeros(self.substeps * self.n * self.nj, dtype=float)
+            wp.synchronize_device(sim.device)  # allocated before torch first touches them
         as_torch = wp.to_torch
         self.qpos, self.qvel = as_torch(self.data.qpos), as_torch(self.data.qvel)
         self.ctrl, self.sensordata = as_torch(self.data.ctrl), as_torch(self.data.sensordata)
@@ -141,8 +144,9 @@ class WarpWorlds:
         )  # fmt: skip
         self.controls.copy_((profile + self.offsets).transpose(0, 1))
         before = self.qpos.clone(), self.qvel.clone()
-        self.data.overflow.zero_()
-        self._physics()
+        with self._warp_section():
+            self.data.overflow.zero_()
+            self._physics()
         finite = torch.isfinite(self.qpos).all(1) & torch.isfinite(self.qvel).all(1)
         fast = self.qvel.abs().amax(1) > MAX_SPEED
         overflow = (wp.to_torch(self.data.overflow) & FATAL_OVERFLOW) != 0
@@ -160,15 +164,29 @@ class WarpWorlds:
             self._substeps()
             return
         if self._captured is None:
-            qpos, qvel = self.qpos.clone(), self.qvel.clone()
-            with wp.ScopedDevice(self.sim.device):
-                self._substeps()  # load every kernel before capturing (capture runs nothing)
-                self.qpos.copy_(qpos)
-                self.qvel.copy_(qvel)
-                with wp.ScopedCapture() as capture:
-                    self._substeps()
+            qpos, qvel = wp.clone(self.data.qpos), wp.clone(self.data.qvel)
+            self._substeps()  # load every kernel before capturing (capture runs nothing)
+            wp.copy(self.data.qpos, qpos)
+            wp.copy(self.data.qvel, qvel)
+            with wp.ScopedCapture() as capture:
+                self._substeps()
             self._captured = capture.graph
         wp.capture_launch(self._captured)
+
+    @contextlib.contextmanager
+    def _warp_section(self) -> Iterator[None]:
+        """Warp's launches on the simulator's device, ordered after torch's work on the
+        arrays they share and before torch's next reads (on a CUDA device the two run on
+        different streams; each waits for the other's event, never the host)."""
+        with wp.ScopedDevice(self.sim.device):
+            if not self.sim.device.is_cuda:
+                yield
+                return
+            ours = wp.get_stream(self.sim.device)
+            theirs = wp.stream_from_torch(torch.cuda.current_stream(self.device))
+            ours.wait_stream(theirs)
+            yield
+            theirs.wait_stream(ours)
 
     def _substeps(self) -> None:
         sim, data, per = self.sim, self.data, self.n * self.nj
@@ -184,8 +202,8 @@ class WarpWorlds:
         tensors on the device: one forward pass of the sensing model."""
         sim, nj = self.sim, self.nj
         self.ctrl.copy_((self.setpoint + self.offsets).float())
-        self.data.qacc_warmstart.zero_()  # as the host path's readout starts its solve
-        with wp.ScopedDevice(sim.device):
+        with self._warp_section():
+            self.data.qacc_warmstart.zero_()  # as the host path's readout starts its solve
             mjw.forward(sim._read_model, self.data)
         sensors = self.sensordata.double()
         found = sensors[:, self.tip_sensor] > 0
