@@ -22,6 +22,12 @@ The figures the GPU physics issue asks for, each with its goal:
   (convergence within 50M steps, the paper's fig. 5) projected from the resident rate
   (goal: under an hour on one GPU).
 
+Before the speeds it checks that the resident environment (its period one captured CUDA
+graph, torch and Warp on their own streams) scores the host path's rewards from the same
+states and actions (``resident_max_reward_difference``, verdict ``resident_agrees``): on
+Warp's CPU device the two agree to the bit, which the tests check; the CUDA path was written
+without a GPU to run it on, and this is its first check there.
+
 Without a CUDA device it runs on Warp's CPU device: ``--quick`` sizes check that the
 script works, not the speed (the CPU engine is far faster there). The JSON report is
 written atomically. ``benchmarks/test_gpu_speed.py`` runs the physics figure under pytest
@@ -49,6 +55,9 @@ from rxr_bench.tree.grrt import Grower, TreeParams
 
 PAPER_GAIT_STEPS = 50_000_000
 """The paper's finger-gaiting runs converge within 50M environment steps (sec. 7)."""
+AGREEMENT = 1e-4
+"""Largest reward difference per step the resident path may show against the host path on
+the same device (see :func:`resident_agreement`)."""
 GOALS = {"physics_steps_per_s": 1e6, "grrt_speedup": 100.0, "paper_gait_hours": 1.0}
 
 
@@ -123,6 +132,28 @@ def environment(sim, copies: int, periods: int = 5, resident: bool = False) -> f
     return copies * periods / best_of(run, rounds=2)
 
 
+def resident_agreement(sim, copies: int = 8, periods: int = 6) -> float:
+    """Largest reward difference between the resident environment (its period a captured
+    graph on a CUDA device) and the host path, from the same states with the same actions on
+    the same device: 0 on Warp's CPU device (``tests/test_mujoco_warp.py``); on a GPU, where
+    the solver's atomics may reorder sums, a few 1e-6 at most, else the resident path's
+    stream ordering or its graph is wrong."""
+    import torch
+
+    from rxr_bench.resident_env import ResidentEpisodeBatch
+
+    task = load_task("gait")
+    host, resident = EpisodeBatch(task, sim, copies), ResidentEpisodeBatch(task, sim, copies)
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(periods):
+        actions = rng.normal(0, 0.3, (copies, 15)).clip(-1, 1)
+        reward, _ = host.step(actions)
+        theirs, _ = resident.step(torch.from_numpy(actions).to(resident.device))
+        worst = max(worst, float(np.abs(theirs.cpu().numpy() - reward).max()))
+    return worst
+
+
 def ppo(sim, copies: int, rollout_steps: int, resident: bool = False) -> float:
     """PPO environment steps/s of two whole iterations (collection and updates), the
     networks beside the environment (on the device with ``resident``)."""
@@ -171,6 +202,8 @@ def measure(device: str, quick: bool) -> dict[str, Any]:
         "goals": GOALS,
     }
     print(f"device {report['device_name']}, CPU engine on {threads} threads", flush=True)
+    report["resident_max_reward_difference"] = resident_agreement(warp)
+    print(f"resident against host path: rewards within {report['resident_max_reward_difference']}")
     cpu_physics = physics(cpu, max(plan["worlds"][0], threads))
     warp_physics = {w: physics(warp, w) for w in plan["worlds"]}
     report["physics"] = {"cpu_steps_per_s": cpu_physics, "warp_steps_per_s": warp_physics}
@@ -209,6 +242,7 @@ def measure(device: str, quick: bool) -> dict[str, Any]:
           f"({plan['ppo_envs']} copies), cpu {cpu_rate:,.0f}")  # fmt: skip
     best = max(warp_physics.values())
     report["verdict"] = {
+        "resident_agrees": report["resident_max_reward_difference"] <= AGREEMENT,
         "physics_steps_per_s": best >= GOALS["physics_steps_per_s"],
         "grrt_speedup": report["grrt"]["wide_speedup"] >= GOALS["grrt_speedup"],
         "paper_gait_hours": report["ppo"]["paper_gait_hours_warp"] <= GOALS["paper_gait_hours"],

@@ -8,9 +8,10 @@ observations are built there, all as torch tensors. :class:`ResidentTorchEnv` is
 :class:`rxr_bench.torch_env.RxrTorchEnv` over it, so torchrl's collector, the policy and PPO
 run on the device too (``PPOTrainer`` puts the networks where the environment is).
 
-What still crosses to the host per control period is what torchrl's collector asks for:
-whether any copy finished (the done mask) and, for the copies that did, their new start
-states from the reset source (a host object: tree nodes, the fixed grasp) going up. A
+What still crosses to the host per control period: whether any copy finished (the done
+mask torchrl's collector resets by), one flag that the policy's actions are finite (a policy
+bug is an error, never a drop), and, for the copies that finished, their new start states
+from the reset source (a host object: tree nodes, the fixed grasp) going up. A
 reset source that watches training (``er``) also gets every copy's state each step, which
 costs a download: the batch says so (:attr:`ResidentEpisodeBatch.watched`).
 
