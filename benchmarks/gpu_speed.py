@@ -25,7 +25,8 @@ The figures the GPU physics issue asks for, each with its goal:
 Before the speeds it checks that the resident environment (its period one captured CUDA
 graph, torch and Warp on their own streams) scores the host path's rewards from the same
 states and actions (``resident_max_reward_difference``, verdict ``resident_agrees``): on
-Warp's CPU device the two agree to the bit, which the tests check; the CUDA path was written
+Warp's CPU device they agree to float64 rounding (6e-17), which the tests check to 1e-9, and
+their physics states to the bit; the CUDA path was written
 without a GPU to run it on, and this is its first check there.
 
 Without a CUDA device it runs on Warp's CPU device: ``--quick`` sizes check that the
@@ -135,7 +136,8 @@ def environment(sim, copies: int, periods: int = 5, resident: bool = False) -> f
 def resident_agreement(sim, copies: int = 8, periods: int = 6) -> float:
     """Largest reward difference between the resident environment (its period a captured
     graph on a CUDA device) and the host path, from the same states with the same actions on
-    the same device: 0 on Warp's CPU device (``tests/test_mujoco_warp.py``); on a GPU, where
+    the same device: 6e-17 on Warp's CPU device (float64 rounding; ``tests/test_mujoco_warp.py``
+    bounds it by 1e-9); on a GPU, where
     the solver's atomics may reorder sums, a few 1e-6 at most, else the resident path's
     stream ordering or its graph is wrong."""
     import torch

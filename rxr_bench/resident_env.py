@@ -17,7 +17,8 @@ costs a download: the batch says so (:attr:`ResidentEpisodeBatch.watched`).
 
 It computes what the host path computes, in the same order and in float64 around the
 engine's float32 physics: from the same states with the same actions the two give the
-same rewards and observations (``tests/test_resident_env.py``, on Warp's CPU device).
+same physics states, and rewards and observations equal to float64 rounding, and PPO on
+either trains the same weights (``tests/test_mujoco_warp.py``, on Warp's CPU device).
 Tasks with ``device_reward_support`` (gait) train here; the transfer curriculum does not
 (it needs the host's per-copy limits).
 """

@@ -11,9 +11,9 @@ state and downloads every result each period instead.
 A period here is what one host ``step`` of one period does, on the same device, in the same
 order: the solver's warm start zeroed, the controls of every physics step from the same
 setpoint profile (:mod:`rxr_bench.control`; velocity limit and latency included), then a
-forward pass of the sensing model for the readout. ``tests/test_resident_env.py`` steps
+forward pass of the sensing model for the readout. ``tests/test_mujoco_warp.py`` steps
 both paths from the same states with the same actions on Warp's CPU device and finds the
-same rewards and observations.
+same physics states, and rewards and observations equal to float64 rounding.
 
 On a CUDA device the period's physics steps are captured once as a CUDA graph and replayed
 (one launch per period instead of ~50 x the solver's kernels); ``graph=False`` launches
@@ -75,7 +75,7 @@ class WarpWorlds:
         if n < 1:
             raise UsageError(f"resident worlds need at least 1 world, got {n}")
         self.sim, self.n = sim, int(n)
-        self.device = wp.device_to_torch(sim.device)
+        self.device = torch.device(wp.device_to_torch(sim.device))
         cuda = bool(sim.device.is_cuda)
         if graph and not cuda:
             raise UsageError("CUDA graph capture needs a CUDA device; mujoco_warp runs on cpu")
