@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 import torch
 
+from rxr_bench.budgets import get_budget
 from rxr_bench.build import build_simulator
 from rxr_bench.checks import run_sim_checks
 from rxr_bench.control import setpoint_profile
@@ -24,6 +25,8 @@ from rxr_bench.plugins import get_registry
 from rxr_bench.ppo import ActorCritic, PPOTrainer
 from rxr_bench.ppo_config import PPOConfig
 from rxr_bench.resident_env import ResidentEpisodeBatch, ResidentTorchEnv, offers_resident_worlds
+from rxr_bench.resolve import RunRequest, resolve_run
+from rxr_bench.runner import Run
 from rxr_bench.simulator import PhysicsParams
 from rxr_bench.torch_env import RxrTorchEnv
 
@@ -237,9 +240,19 @@ def test_the_resident_environment_steps_as_the_host_path(engines) -> None:
     assert dropped > 0  # the drop rule and the drop reward were compared too
 
 
-def test_only_device_scored_tasks_train_on_resident_worlds(engines) -> None:
+def test_a_run_on_mujoco_warp_trains_resident_and_only_device_scored_tasks_do(
+    engines, tmp_path
+) -> None:
     cpu, warp = engines
     gait, g2r = load_task("gait"), load_task("g2r")
+    request = RunRequest(method="fi", task="gait", object="cube", simulator="mujoco_warp")
+    budget = get_budget("smoke")
+    run = Run.create(resolve_run(get_registry(), request), budget, tmp_path / "run",
+                     progress=False, log=False)  # fmt: skip
+    batch, env = run._training_env(gait, warp, budget, None, 0)
+    assert isinstance(batch, ResidentEpisodeBatch) and isinstance(env, ResidentTorchEnv)
+    recorded = json.loads((tmp_path / "run" / "environment.json").read_text())
+    assert recorded == {"kind": "resident", "device": "cpu", "copies": budget.num_envs}
     assert offers_resident_worlds(warp, gait)
     assert not offers_resident_worlds(cpu, gait) and not offers_resident_worlds(warp, g2r)
     with pytest.raises(UsageError, match="task g2r cannot be scored on a device"):
