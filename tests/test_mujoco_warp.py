@@ -261,6 +261,20 @@ def test_a_run_on_mujoco_warp_trains_resident_and_only_device_scored_tasks_do(
         cpu.resident(2)
 
 
+def test_a_reset_source_that_watches_training_sees_the_resident_copies_states(engines):
+    """``er`` collects the states training visits: on the resident path they come down from
+    the device each step, the copies' own states (the episodes that ended excluded)."""
+    _, warp = engines
+    source = get_registry().get("reset_source", "er").load_factory()(warp, "gait", seed=0)
+    batch = ResidentEpisodeBatch(load_task("gait"), warp, 2, reset_source=source)
+    env = ResidentTorchEnv(batch, source, seed=0)
+    assert batch.watched
+    env.reset()
+    env.rand_step()
+    assert source.seen == 2
+    assert np.array_equal(source.states(), batch.states)
+
+
 def test_ppo_on_the_resident_environment_trains_what_the_host_path_trains(engines, tmp_path):
     """torchrl's collector and PPO run on the resident environment; a resident run stopped
     after its first iteration and resumed from the checkpoint ends, weight for weight and
