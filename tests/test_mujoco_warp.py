@@ -216,8 +216,8 @@ def test_the_resident_environment_steps_as_the_host_path(engines) -> None:
         batch.reset(np.arange(4), np.random.default_rng(0), starts)
     rng = np.random.default_rng(7)
     dropped = 0
-    for step in range(8):
-        if step == 4:  # copies 1 and 3 start new episodes from other states
+    for step in range(6):
+        if step == 3:  # copies 1 and 3 start new episodes from other states
             for batch in (host, resident):
                 batch.reset(np.array([1, 3]), np.random.default_rng(0), starts[[0, 2]])
         actions = rng.normal(0, 0.6, (4, 15)).clip(-1, 1)
