@@ -431,6 +431,7 @@ class PPOTrainer:
                 # Everything else the next iteration depends on, so that a resumed run is
                 # the uninterrupted one, number for number:
                 "torch_rng": torch.get_rng_state(),
+                "device_rng": self._device_rng(),
                 "env": to_tensors(self.env.state_dict()),
                 "tracker": to_tensors(
                     {"returns": self.tracker.returns, "lengths": self.tracker.lengths}
@@ -452,10 +453,22 @@ class PPOTrainer:
         self.validation = list(state.get("validation") or [])
         self.best = state.get("best")
         torch.set_rng_state(state["torch_rng"])
+        self._set_device_rng(state.get("device_rng"))
         # A step-0 checkpoint precedes the collector's first reset, which must still happen.
         self.env.load_state_dict(to_arrays(state["env"]), continue_episodes=self.steps > 0)
         tracker = to_arrays(state["tracker"])
         self.tracker.returns, self.tracker.lengths = tracker["returns"], tracker["lengths"]
+
+    def _device_rng(self) -> torch.Tensor | None:
+        """The random stream of the CUDA device the environment and the networks are on (the
+        collection's action noise is drawn there); None on the CPU, whose stream is
+        ``torch_rng``."""
+        device = torch.device(self.env.device)
+        return torch.cuda.get_rng_state(device) if device.type == "cuda" else None
+
+    def _set_device_rng(self, state: torch.Tensor | None) -> None:
+        if state is not None:
+            torch.cuda.set_rng_state(state, torch.device(self.env.device))
 
     def wall_time(self) -> float:
         """Seconds spent training (set-up and pre-training excluded)."""
@@ -472,6 +485,7 @@ class PPOTrainer:
         # Fresh, training seeds torch; resumed, it goes on with the checkpoint's stream (as
         # load left it), set after the collector's construction, which draws from it.
         resumed_rng = torch.get_rng_state() if self.steps > 0 else None
+        resumed_device_rng = self._device_rng() if self.steps > 0 else None
         if resumed_rng is None:
             torch.manual_seed(self.seed)
         iterations = math.ceil(remaining / self.frames_per_batch)
@@ -480,8 +494,9 @@ class PPOTrainer:
         )
         if resumed_rng is not None:
             torch.set_rng_state(resumed_rng)
+            self._set_device_rng(resumed_device_rng)
         buffer = ReplayBuffer(
-            storage=LazyTensorStorage(self.frames_per_batch),
+            storage=LazyTensorStorage(self.frames_per_batch, device=self.env.device),
             sampler=SamplerWithoutReplacement(),
             batch_size=self.minibatch,
         )
