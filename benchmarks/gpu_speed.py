@@ -105,22 +105,28 @@ def grrt(sim, nodes: int, kmax: int, batch: int = 1) -> float:
     return grower.grow(nodes + 1)[2].nodes_per_second
 
 
+def gait_batch(sim, copies: int, resident: bool) -> tuple[Any, Any]:
+    """The gait batch of ``copies`` from the fixed grasp (``fi``), and its reset source: on
+    the host path, or with ``resident`` on the simulator's device."""
+    from rxr_bench.resident_env import ResidentEpisodeBatch
+
+    task = load_task("gait")
+    source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=0)
+    kind = ResidentEpisodeBatch if resident else EpisodeBatch
+    return kind(task, sim, copies, "down", source), source
+
+
 def environment(sim, copies: int, periods: int = 5, resident: bool = False) -> float:
     """Environment steps/s of the batched gait environment: on the host path, or with
     ``resident`` on the simulator's device (:mod:`rxr_bench.resident_env`; actions drawn
     there too)."""
     import torch
 
-    from rxr_bench.resident_env import ResidentEpisodeBatch
-
-    task = load_task("gait")
-    source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=0)
+    batch, _ = gait_batch(sim, copies, resident)
     rng = np.random.default_rng(0)
     if resident:
-        batch = ResidentEpisodeBatch(task, sim, copies, "down", source)
         draw = lambda: torch.rand(copies, 15, device=batch.device) * 0.2 - 0.1  # noqa: E731
     else:
-        batch = EpisodeBatch(task, sim, copies, "down", source)
         draw = lambda: rng.uniform(-0.1, 0.1, (copies, 15))  # noqa: E731
     batch.reset(np.arange(copies), rng)
 
@@ -136,10 +142,10 @@ def environment(sim, copies: int, periods: int = 5, resident: bool = False) -> f
 def resident_agreement(sim, copies: int = 8, periods: int = 6) -> float:
     """Largest reward difference between the resident environment (its period a captured
     graph on a CUDA device) and the host path, from the same states with the same actions on
-    the same device: 6e-17 on Warp's CPU device (float64 rounding; ``tests/test_mujoco_warp.py``
-    bounds it by 1e-9); on a GPU, where
-    the solver's atomics may reorder sums, a few 1e-6 at most, else the resident path's
-    stream ordering or its graph is wrong."""
+    the same device: 6e-17 on Warp's CPU device (float64 rounding;
+    ``tests/test_mujoco_warp.py`` bounds it by 1e-9); on a GPU, where the solver's atomics
+    may reorder sums, a few 1e-6 at most, else the resident path's stream ordering or its
+    graph is wrong."""
     import torch
 
     from rxr_bench.resident_env import ResidentEpisodeBatch
@@ -163,18 +169,12 @@ def ppo(sim, copies: int, rollout_steps: int, resident: bool = False) -> float:
 
     from rxr_bench.ppo import ActorCritic, PPOTrainer
     from rxr_bench.ppo_config import PPOConfig
-    from rxr_bench.resident_env import ResidentEpisodeBatch, ResidentTorchEnv
+    from rxr_bench.resident_env import ResidentTorchEnv
     from rxr_bench.torch_env import RxrTorchEnv
 
     torch.set_num_threads(max(1, (os.cpu_count() or 1)))
-    task = load_task("gait")
-    source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=0)
-    if resident:
-        batch = ResidentEpisodeBatch(task, sim, copies, "down", source)
-        env: RxrTorchEnv = ResidentTorchEnv(batch, source, seed=0)
-    else:
-        batch = EpisodeBatch(task, sim, copies, "down", source)
-        env = RxrTorchEnv(batch, source, seed=0)
+    batch, source = gait_batch(sim, copies, resident)
+    env = (ResidentTorchEnv if resident else RxrTorchEnv)(batch, source, seed=0)
     config = PPOConfig()
     net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
     frames = copies * rollout_steps

@@ -80,8 +80,11 @@ def build_parts(
     )
 
 
-class EpisodeBatch:
-    """N episodes of one task on one simulator, stepped together."""
+class EpisodeBatchBase:
+    """What every batch of N episodes shares, wherever its copies are stepped (the host's
+    :class:`EpisodeBatch`, :class:`rxr_bench.resident_env.ResidentEpisodeBatch` on a
+    device): the task, simulator and reset source, the spaces, and where new episodes
+    start."""
 
     def __init__(
         self,
@@ -90,7 +93,6 @@ class EpisodeBatch:
         n: int,
         palm: str = "down",
         reset_source: ResetSource | None = None,
-        transfer_seed: int = 0,
     ) -> None:
         self.task, self.sim, self.n = task, sim, n
         self.up_sign = 1.0 if palm == "down" else -1.0
@@ -102,6 +104,35 @@ class EpisodeBatch:
         self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32))
         self.critic_size = task.critic_size(hand.n_joints, hand.n_fingers)
         self.root_quat = sim.object_pose(sim.initial_state())[1]
+
+    def start_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        if self.reset_source is None:
+            return np.repeat(self.sim.initial_state()[None], n, axis=0)
+        return self.sim.check_states(self.reset_source.sample(rng, n))
+
+    def new_states(
+        self, count: int, rng: np.random.Generator, states: np.ndarray | None
+    ) -> np.ndarray:
+        """``count`` start states: ``states`` (checked), or drawn from the reset source."""
+        new = self.start_states(rng, count) if states is None else self.sim.check_states(states)
+        if len(new) != count:
+            raise UsageError(f"reset needs {count} states; got {len(new)}")
+        return new
+
+
+class EpisodeBatch(EpisodeBatchBase):
+    """N episodes of one task on one simulator, stepped together."""
+
+    def __init__(
+        self,
+        task: Task,
+        sim: Simulator,
+        n: int,
+        palm: str = "down",
+        reset_source: ResetSource | None = None,
+        transfer_seed: int = 0,
+    ) -> None:
+        super().__init__(task, sim, n, palm, reset_source)
         self.transfer = (
             TransferCurriculum(sim, n, task.episode_steps, seed=transfer_seed)
             if task.transfer
@@ -128,11 +159,6 @@ class EpisodeBatch:
     def _sense(self, readout: Readout, index: np.ndarray | slice = slice(None)) -> Readout:
         return readout if self.transfer is None else self.transfer.sense(readout, index)
 
-    def start_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        if self.reset_source is None:
-            return np.repeat(self.sim.initial_state()[None], n, axis=0)
-        return self.sim.check_states(self.reset_source.sample(rng, n))
-
     def reset(
         self,
         index: np.ndarray,
@@ -144,9 +170,7 @@ class EpisodeBatch:
         count = len(index)
         if count == 0:
             return
-        new = self.start_states(rng, count) if states is None else self.sim.check_states(states)
-        if len(new) != count:
-            raise UsageError(f"reset needs {count} states; got {len(new)}")
+        new = self.new_states(count, rng, states)
         if goals is None:
             goals = self.task.goal_for(self.root_quat, rng, count)
         goals = np.asarray(goals, dtype=float).reshape(count, 4)

@@ -30,10 +30,10 @@ from typing import Any
 
 import numpy as np
 import torch
-from gymnasium import spaces
 from tensordict import TensorDict, TensorDictBase
 
 from rxr_bench.device_readout import DeviceReadout, canonical_quat, twist_about_z
+from rxr_bench.envs import EpisodeBatchBase
 from rxr_bench.errors import PolicyError, UsageError
 from rxr_bench.grasp import DROP_MARGIN
 from rxr_bench.resets import ResetSource
@@ -78,7 +78,7 @@ def _host(values: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
     return {key: value.detach().cpu().numpy().copy() for key, value in values.items()}
 
 
-class ResidentEpisodeBatch:
+class ResidentEpisodeBatch(EpisodeBatchBase):
     """N episodes of ``task`` on ``sim``'s resident worlds (see the module docstring);
     :class:`rxr_bench.envs.EpisodeBatch`'s interface with tensors where it has arrays."""
 
@@ -97,17 +97,9 @@ class ResidentEpisodeBatch:
             )
         if task.transfer:
             raise UsageError("the resident environment does not train for transfer")
-        self.task, self.sim, self.n = task, sim, n
+        super().__init__(task, sim, n, palm, reset_source)
         self.worlds = sim.resident(n)
         self.device = self.worlds.device
-        self.up_sign = 1.0 if palm == "down" else -1.0
-        self.reset_source = reset_source
-        hand = sim.hand
-        self.n_joints, self.n_tips = hand.n_joints, hand.n_fingers
-        self.action_space = spaces.Box(-1.0, 1.0, (hand.n_joints,), dtype=np.float32)
-        low, high = task.policy_bounds(hand.joint_ranges, hand.n_fingers)
-        self.observation_space = spaces.Box(low.astype(np.float32), high.astype(np.float32))
-        self.critic_size = task.critic_size(hand.n_joints, hand.n_fingers)
         self.readout = self.worlds.readout()
         self.episodes = DeviceEpisodes.start(self.readout, task.target_speed)
 
@@ -125,11 +117,6 @@ class ResidentEpisodeBatch:
     def set_training_progress(self, progress: float | None) -> None:
         """Nothing follows training's progress here (no transfer curriculum)."""
 
-    def start_states(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        if self.reset_source is None:
-            return np.repeat(self.sim.initial_state()[None], n, axis=0)
-        return self.sim.check_states(self.reset_source.sample(rng, n))
-
     def reset(
         self, index: np.ndarray, rng: np.random.Generator, states: np.ndarray | None = None
     ) -> None:
@@ -137,9 +124,7 @@ class ResidentEpisodeBatch:
         count = len(index)
         if count == 0:
             return
-        new = self.start_states(rng, count) if states is None else self.sim.check_states(states)
-        if len(new) != count:
-            raise UsageError(f"reset needs {count} states; got {len(new)}")
+        new = self.new_states(count, rng, states)
         rows = torch.as_tensor(index, dtype=torch.long, device=self.device)
         self.worlds.load(rows, new)
         self.readout = self.worlds.readout()
@@ -150,16 +135,14 @@ class ResidentEpisodeBatch:
         """:meth:`EpisodeBatch.state_dict`'s layout (host arrays), so a checkpoint holds the
         same whichever path trained it."""
         episodes = _host(vars(self.episodes))
-        episodes.update(goal=self._no_goal(), previous_error=np.zeros(self.n))
+        goal = np.repeat(self.root_quat[None], self.n, axis=0)  # gait's: no goal
+        episodes.update(goal=goal, previous_error=np.zeros(self.n))
         return {
             "states": self.states,
             "readout": _host(vars(self.readout)),
             "episodes": episodes,
             "transfer": None,
         }
-
-    def _no_goal(self) -> np.ndarray:
-        return np.repeat(self.sim.object_pose(self.sim.initial_state())[1][None], self.n, 0)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:
         self.worlds.load(torch.arange(self.n, device=self.device), np.asarray(state["states"]))
@@ -169,22 +152,25 @@ class ResidentEpisodeBatch:
         self.episodes = DeviceEpisodes(**{f.name: tensor(state["episodes"][f.name])
                                           for f in fields(DeviceEpisodes)})  # fmt: skip
 
-    def observe(self) -> torch.Tensor:
-        """The policy observation (n, obs) float32: ``[q, q_setpoint, contacts]`` (+ the
-        object's orientation for tasks that include it)."""
+    def _policy_parts(self) -> list[torch.Tensor]:
+        """``[q, q_setpoint, contacts]`` (+ the object's orientation for tasks that include
+        it), float64 (``Task.policy_observation``)."""
         readout = self.readout
         parts = [readout.q, readout.target, readout.tip_contact.double()]
         if self.task.includes_orientation:
             parts.append(canonical_quat(readout.object_quat))
-        return torch.cat(parts, dim=-1).nan_to_num().float()
+        return parts
+
+    def observe(self) -> torch.Tensor:
+        """The policy observation (n, obs) float32."""
+        return torch.cat(self._policy_parts(), dim=-1).nan_to_num().float()
 
     def critic_observe(self) -> torch.Tensor:
+        """The critic's: the policy's plus object pose, velocities and fingertip forces
+        (``Task.critic_observation``)."""
         readout = self.readout
-        policy = [readout.q, readout.target, readout.tip_contact.double()]
-        if self.task.includes_orientation:
-            policy.append(canonical_quat(readout.object_quat))
         parts = [
-            *policy,
+            *self._policy_parts(),
             readout.object_pos,
             canonical_quat(readout.object_quat),
             readout.object_linvel,
@@ -248,24 +234,6 @@ class ResidentTorchEnv(RxrTorchEnv):
             values = torch.zeros(n, device=self.device) if info is None else info[key]
             out[key] = values.float().reshape(n, 1)
         return out
-
-    def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
-        n = self.batch.n
-        mask = None
-        if tensordict is not None and "_reset" in tensordict.keys():
-            mask = tensordict.get("_reset").reshape(n).cpu().numpy()
-        index = np.arange(n) if mask is None else np.flatnonzero(mask)
-        if self._continue and mask is None:
-            index = index[:0]  # the restored episodes go on
-        self._continue = False
-        self.batch.reset(index, self.rng)
-        done = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
-        return TensorDict(
-            {**self._observation(), "done": done, "terminated": done.clone(),
-             "truncated": done.clone()},
-            batch_size=self.batch_size,
-            device=self.device,
-        )  # fmt: skip
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         reward, info = self.batch.step(tensordict.get("action").detach())

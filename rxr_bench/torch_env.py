@@ -108,17 +108,18 @@ class RxrTorchEnv(EnvBase):
         n = self.batch.n
         mask = None
         if tensordict is not None and "_reset" in tensordict.keys():
-            mask = tensordict.get("_reset").reshape(n).numpy()
+            mask = tensordict.get("_reset").reshape(n).cpu().numpy()
         index = np.arange(n) if mask is None else np.flatnonzero(mask)
         if self._continue and mask is None:
             index = index[:0]  # the restored episodes go on
         self._continue = False
         self.batch.reset(index, self.rng)
-        done = torch.zeros(n, 1, dtype=torch.bool)
+        done = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
         return TensorDict(
             {**self._observation(), "done": done, "terminated": done.clone(),
              "truncated": done.clone()},
             batch_size=self.batch_size,
+            device=self.device,
         )  # fmt: skip
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
