@@ -14,7 +14,7 @@ The figures the GPU physics issue asks for, each with its goal:
 - ``environment``: environment steps/s of the batched gait environment (random actions,
   fixed-grasp resets, readout every step, as PPO collects) at each copy count, on the host
   path (states up and results down every period) and resident (the worlds, readouts,
-  rewards and observations on the device: :mod:`rxr_bench.resident_env`; on a CUDA device
+  rewards and observations on the device: :mod:`rxr_bench.envs.resident`; on a CUDA device
   each period one captured CUDA graph);
 - ``ppo``: PPO environment steps/s of whole training iterations (collection and updates)
   at the largest copy count, resident (the networks on the device too, as a run trains on
@@ -108,7 +108,7 @@ def grrt(sim, nodes: int, kmax: int, batch: int = 1) -> float:
 def gait_batch(sim, copies: int, resident: bool) -> tuple[Any, Any]:
     """The gait batch of ``copies`` from the fixed grasp (``fi``), and its reset source: on
     the host path, or with ``resident`` on the simulator's device."""
-    from rxr_bench.resident_env import ResidentEpisodeBatch
+    from rxr_bench.envs.resident import ResidentEpisodeBatch
 
     task = load_task("gait")
     source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=0)
@@ -118,7 +118,7 @@ def gait_batch(sim, copies: int, resident: bool) -> tuple[Any, Any]:
 
 def environment(sim, copies: int, periods: int = 5, resident: bool = False) -> float:
     """Environment steps/s of the batched gait environment: on the host path, or with
-    ``resident`` on the simulator's device (:mod:`rxr_bench.resident_env`; actions drawn
+    ``resident`` on the simulator's device (:mod:`rxr_bench.envs.resident`; actions drawn
     there too)."""
     import torch
 
@@ -148,7 +148,7 @@ def resident_agreement(sim, copies: int = 8, periods: int = 6) -> float:
     graph is wrong."""
     import torch
 
-    from rxr_bench.resident_env import ResidentEpisodeBatch
+    from rxr_bench.envs.resident import ResidentEpisodeBatch
 
     task = load_task("gait")
     host, resident = EpisodeBatch(task, sim, copies), ResidentEpisodeBatch(task, sim, copies)
@@ -167,10 +167,10 @@ def ppo(sim, copies: int, rollout_steps: int, resident: bool = False) -> float:
     networks beside the environment (on the device with ``resident``)."""
     import torch
 
-    from rxr_bench.ppo import ActorCritic, PPOTrainer
-    from rxr_bench.ppo_config import PPOConfig
-    from rxr_bench.resident_env import ResidentTorchEnv
-    from rxr_bench.torch_env import RxrTorchEnv
+    from rxr_bench.envs.resident import ResidentTorchEnv
+    from rxr_bench.envs.torch_env import RxrTorchEnv
+    from rxr_bench.training.ppo import ActorCritic, PPOTrainer
+    from rxr_bench.training.ppo_config import PPOConfig
 
     torch.set_num_threads(max(1, (os.cpu_count() or 1)))
     batch, source = gait_batch(sim, copies, resident)

@@ -14,9 +14,9 @@ import torch
 from benchmarks.conftest import Ratio, interleaved_times, short, verdict
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import EpisodeBatch, build_parts
-from rxr_bench.evalset import build_eval_set
-from rxr_bench.ppo import ActorCritic, PPOConfig
+from rxr_bench.evaluation.evalset import build_eval_set
 from rxr_bench.protocols import EpisodePlan, run_episodes
+from rxr_bench.training.ppo import ActorCritic, PPOConfig
 
 FLOOR = 0.65
 """Short mode (CI), three runs: best 0.86-0.91 (rounds 0.83-0.94); 0.75 of the lowest best."""

@@ -13,8 +13,14 @@ from benchmarks.conftest import Ratio, interleaved_times, short, verdict
 from benchmarks.test_env_speed import BareRollout
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import BatchedTaskEnv, EpisodeBatch, TaskEnv, build_parts
-from rxr_bench.ppo import LEARNING_THREADS, ActorCritic, PPOConfig, PPOTrainer, torch_threads
-from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.envs.torch_env import RxrTorchEnv
+from rxr_bench.training.ppo import (
+    LEARNING_THREADS,
+    ActorCritic,
+    PPOConfig,
+    PPOTrainer,
+    torch_threads,
+)
 
 # The default budget's PPO settings, for both learners.
 _SMALL = get_budget("small")

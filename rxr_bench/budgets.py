@@ -44,7 +44,7 @@ test suite's PyBullet runs evaluate in seconds. 4 (``small``, ``smoke``), 2 (``m
 eight of 500 nodes for ``small`` and ``medium``, four of 500 for ``mini``, two of 30 for
 ``smoke``; evaluation set v3). The eight evaluation trees and their checks add about 3.5
 minutes to a run from an empty cache. No budget validates during training by default
-(``validation_states``, ``validation_every``; :mod:`rxr_bench.validation`): ``--set``
+(``validation_states``, ``validation_every``; :mod:`rxr_bench.training.validation`): ``--set``
 turns it on.
 """
 
@@ -78,7 +78,7 @@ class Budget:
     critic_steps: int
     """IPT critic pre-training environment steps (paper: 2M)."""
     eval_episodes: int
-    """Episodes of the evaluation set (:mod:`rxr_bench.evalset`)."""
+    """Episodes of the evaluation set (:mod:`rxr_bench.evaluation.evalset`)."""
     eval_tree_nodes: int
     """Nodes of the evaluation trees together, grown with their own seeds, whose paths give
     the evaluation set: the paper validates on paths of its largest tree."""
@@ -94,8 +94,8 @@ class Budget:
     """Training trees grown (seeds 0, 1, ...); ``tree_nodes`` and ``reset_nodes`` are shared
     among them."""
     validation_states: int = 0
-    """States of the validation set (:mod:`rxr_bench.validation`); 0 = no validation, the run
-    is evaluated with its last weights."""
+    """States of the validation set (:mod:`rxr_bench.training.validation`); 0 = no
+    validation, the run is evaluated with its last weights."""
     validation_every: int = 0
     """PPO steps between validations (and once before the first update)."""
     tree_batch: int = 1

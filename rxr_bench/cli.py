@@ -124,7 +124,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         if args.seed < 0:
             raise UsageError(f"--seed must be a non-negative integer, got {args.seed}")
         from rxr_bench.envs import parse_task_options
-        from rxr_bench.ppo_config import ppo_overrides
+        from rxr_bench.training.ppo_config import ppo_overrides
 
         request = RunRequest(
             method=args.method,
@@ -371,7 +371,7 @@ def cmd_resets(args: argparse.Namespace) -> int:
                 sim, source, task, sample=args.sample, sigmas=sigmas
             )
         if args.eval_set:
-            from rxr_bench.evalset import build_eval_set
+            from rxr_bench.evaluation.evalset import build_eval_set
 
             eval_set = build_eval_set(sim, task, args.object, budget, progress=True)
             report[EVAL_SET_ROW] = state_statistics(
@@ -460,7 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar="KEY=VALUE",
         help="override one PPO hyper-parameter, repeatable (e.g. learning_rate=1e-3; the "
-        "fields and their reasons: rxr_bench/ppo_config.py); kept out of the default's "
+        "fields and their reasons: rxr_bench/training/ppo_config.py); kept out of the default's "
         "leaderboard column",
     )
     run.add_argument("--seed", type=int, help="random seed (default: 0)")

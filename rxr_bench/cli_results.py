@@ -44,7 +44,7 @@ def _method_order() -> list[str]:
 
 
 def cmd_leaderboard(args: argparse.Namespace) -> int:
-    from rxr_bench.leaderboard import build, collect, render
+    from rxr_bench.results.leaderboard import build, collect, render
 
     methods = [m.strip() for m in args.methods.split(",") if m.strip()] if args.methods else None
     collection = collect([Path(p) for p in args.runs], budget=args.budget, methods=methods)
@@ -59,8 +59,8 @@ def cmd_leaderboard(args: argparse.Namespace) -> int:
 
 
 def cmd_compare(args: argparse.Namespace) -> int:
-    from rxr_bench.compare import compare, format_changes
-    from rxr_bench.leaderboard import build, collect
+    from rxr_bench.results.compare import compare, format_changes
+    from rxr_bench.results.leaderboard import build, collect
 
     baseline_path = Path(args.baseline)
     try:
@@ -79,8 +79,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 
 def cmd_rescore(args: argparse.Namespace) -> int:
-    from rxr_bench.leaderboard import find_run_dirs
-    from rxr_bench.rescore import current_protocols, rescore_run
+    from rxr_bench.results.leaderboard import find_run_dirs
+    from rxr_bench.results.rescore import current_protocols, rescore_run
 
     protocols = current_protocols()
     runs = find_run_dirs([Path(p) for p in args.runs])
@@ -172,7 +172,7 @@ def _evaluate_on_target(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from rxr_bench import plots
+    from rxr_bench.results import plots
 
     out = Path(args.out)
     if args.what == "curves":
@@ -300,7 +300,7 @@ def _formats(text: str) -> tuple[str, ...]:
 
 
 LEADERBOARD_FORMATS = ("markdown", "csv", "html", "json")
-"""rxr_bench.leaderboard.FORMATS, spelled out so that building the parser (every command)
+"""rxr_bench.results.leaderboard.FORMATS, spelled out so that building the parser (every command)
 does not import pandas and scipy; a test checks the two agree."""
 
 

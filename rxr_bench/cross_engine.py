@@ -36,9 +36,9 @@ def evaluate_on_simulator(
     from rxr_bench.budgets import Budget
     from rxr_bench.build import build_simulator
     from rxr_bench.envs import load_task
-    from rxr_bench.ppo import torch_threads
     from rxr_bench.resolve import RunRequest, resolve_run
     from rxr_bench.runner import RUN_TORCH_THREADS, Run, evaluate_policy, git_commit, write_json
+    from rxr_bench.training.ppo import torch_threads
 
     run = Run(run_dir, progress=progress, log=False)
     config = run.config()

@@ -28,10 +28,10 @@ from typing import Any
 
 import numpy as np
 
+from rxr_bench.envs.transfer import SimToRealLimits
 from rxr_bench.errors import HardwareError, UsageError
 from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.task import ACTION_SCALE, Task
-from rxr_bench.transfer import SimToRealLimits
 
 TOUCH_THRESHOLD = SimToRealLimits.touch_threshold
 """Newtons: the real hand's fingertips ignore touch below this (paper sec. 6.2)."""

@@ -12,10 +12,10 @@ from dataclasses import dataclass
 from typing import Any
 
 from rxr_bench.budgets import Budget
-from rxr_bench.ppo import ActorCritic, PPOConfig
+from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.simulator import Simulator
 from rxr_bench.task import Task
-from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.training.ppo import ActorCritic, PPOConfig
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """Evaluation protocols: how a trained policy is scored, the same way for every method.
 
 A protocol (a plugin, see ``plugins/protocols/``) says which episodes it needs, as an
-:class:`EpisodePlan` over the evaluation set (:mod:`rxr_bench.evalset`), and turns the
+:class:`EpisodePlan` over the evaluation set (:mod:`rxr_bench.evaluation.evalset`), and turns the
 recorded :class:`EpisodeRecords` into named metrics. The harness runs each distinct plan once
 with the deterministic policy (the squashed mean action) at full gravity, so evaluation is a
 function of the checkpoint and the evaluation set alone.
@@ -17,7 +17,7 @@ import numpy as np
 
 from rxr_bench.envs import EpisodeBatch
 from rxr_bench.errors import RxrBenchError
-from rxr_bench.evalset import EvalSet
+from rxr_bench.evaluation.evalset import EvalSet
 from rxr_bench.plugins import get_registry
 from rxr_bench.progress import Progress
 from rxr_bench.recording import Recorder
@@ -96,7 +96,8 @@ class Protocol(ABC):
     rescores: ClassVar[tuple[str, ...]] = ()
     """Older versions of this protocol that ran the same episodes and stored the outcomes
     this version scores: their stored results can be brought to this version without
-    running anything (:meth:`score_stored`, ``rxr-bench rescore``, :mod:`rxr_bench.rescore`)."""
+    running anything (:meth:`score_stored`, ``rxr-bench rescore``,
+    :mod:`rxr_bench.results.rescore`)."""
 
     @abstractmethod
     def plan(self, task: Task, control_dt: float) -> EpisodePlan: ...

@@ -42,25 +42,25 @@ from rxr_bench import SUITE_VERSION, __version__
 from rxr_bench.atomic import write_json, write_text
 from rxr_bench.budgets import Budget, reset_source_sizes
 from rxr_bench.build import build_simulator
-from rxr_bench.checkpoints import read_checkpoint
 from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.envs.resident import ResidentEpisodeBatch, ResidentTorchEnv, offers_resident_worlds
+from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.errors import RxrBenchError, UsageError
-from rxr_bench.evalset import VALIDATION, build_eval_set
+from rxr_bench.evaluation.evalset import VALIDATION, build_eval_set
+from rxr_bench.evaluation.reference import Policy, reference_policy
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic, torch_threads
-from rxr_bench.ppo_config import ppo_config
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
 from rxr_bench.protocols import evaluate_protocols, load_protocols
 from rxr_bench.recording import Recorder
-from rxr_bench.reference import Policy, reference_policy
 from rxr_bench.resets import ResetSource
-from rxr_bench.resident_env import ResidentEpisodeBatch, ResidentTorchEnv, offers_resident_worlds
 from rxr_bench.resolve import ResolvedRun, RunRequest, resolve_run
 from rxr_bench.simulator import Simulator
 from rxr_bench.task import Task
-from rxr_bench.torch_env import RxrTorchEnv
-from rxr_bench.validation import Validator
+from rxr_bench.training.checkpoints import read_checkpoint
+from rxr_bench.training.ppo import ActorCritic, PPOTrainer, deterministic, torch_threads
+from rxr_bench.training.ppo_config import ppo_config
+from rxr_bench.training.validation import Validator
 
 CURVE_FIELDS = (
     "steps",
@@ -411,7 +411,7 @@ class Run:
         self, task: Task, sim: Simulator, budget: Budget, source: ResetSource, seed: int
     ) -> tuple[EpisodeBatch | ResidentEpisodeBatch, RxrTorchEnv]:
         """The training environment: on the simulator's device when it keeps worlds there
-        and the task can be scored there (:mod:`rxr_bench.resident_env`), else on the host.
+        and the task can be scored there (:mod:`rxr_bench.envs.resident`), else on the host.
         Recorded in ``environment.json``."""
         schedule = budget.train_steps
         if offers_resident_worlds(sim, task):
@@ -476,7 +476,8 @@ class Run:
 
 def chosen_weights(state: dict[str, Any]) -> dict[str, Any]:
     """The weights a checkpoint is evaluated with: the best on validation when the run
-    validated (:mod:`rxr_bench.validation`), else the last; with their training ``steps``."""
+    validated (:mod:`rxr_bench.training.validation`), else the last; with their training
+    ``steps``."""
     best = state.get("best")
     if best is not None:
         return {"net": best["net"], "steps": int(best["steps"]), "chosen_by": "validation"}

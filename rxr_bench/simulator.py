@@ -29,7 +29,7 @@ from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.numeric import finite
 
 if TYPE_CHECKING:
-    from rxr_bench.device_readout import ResidentWorlds
+    from rxr_bench.envs.device_readout import ResidentWorlds
 
 STANDARD_GRAVITY = -9.81
 """z component of gravity, palm down (m/s²)."""
@@ -223,7 +223,7 @@ class Simulator(ABC):
 
     def resident(self, n: int) -> ResidentWorlds:
         """``n`` worlds kept on this engine's device between control periods, for the
-        resident environment (:mod:`rxr_bench.resident_env`); engines that step states from
+        resident environment (:mod:`rxr_bench.envs.resident`); engines that step states from
         the host only (the default) say so."""
         raise UsageError(
             f"simulator {self.name} keeps no worlds on a device (it steps host states); "

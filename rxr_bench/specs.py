@@ -226,7 +226,8 @@ class ObjectSpec(ComponentSpec):
 @dataclass(frozen=True, kw_only=True)
 class MethodSpec(ComponentSpec):
     """A named combination of a reset source and an optional pretraining scheme, or a
-    reference policy that learns nothing (``hold``, ``random``: :mod:`rxr_bench.reference`).
+    reference policy that learns nothing (``hold``, ``random``:
+    :mod:`rxr_bench.evaluation.reference`).
 
     A method is pure composition, so its factory may be ``None`` and it is still runnable
     once the components it names are built.

@@ -41,8 +41,8 @@ def evaluate_on_target(
     log: bool = True,
 ) -> dict[str, Any]:
     """Run the protocol on the target and store it beside the run; returns what was stored."""
-    from rxr_bench.ppo import torch_threads
     from rxr_bench.runner import RUN_TORCH_THREADS, Run, git_commit, write_json
+    from rxr_bench.training.ppo import torch_threads
 
     if protocol not in TARGET_PROTOCOLS:
         raise UsageError(

@@ -34,8 +34,8 @@ from rxr_bench.simulator import Readout
 if TYPE_CHECKING:
     import torch
 
-    from rxr_bench.device_readout import DeviceReadout
-    from rxr_bench.resident_env import DeviceEpisodes
+    from rxr_bench.envs.device_readout import DeviceReadout
+    from rxr_bench.envs.resident import DeviceEpisodes
 
 ACTION_SCALE = 0.15
 """Largest setpoint change per control step (rad), for an action of magnitude 1. Equal to the
@@ -145,7 +145,7 @@ class Task(ABC):
     """Rotation speed (rad/s) the reward tracks instead of maximising (0 = maximise)."""
     transfer: bool = False
     """Train for transfer: the real hand's limits come on by a curriculum
-    (:mod:`rxr_bench.transfer`)."""
+    (:mod:`rxr_bench.envs.transfer`)."""
 
     def policy_size(self, n_joints: int, n_tips: int) -> int:
         return 2 * n_joints + n_tips + 4 * (self.includes_orientation + self.includes_goal)
@@ -292,7 +292,7 @@ class Task(ABC):
 
     device_reward_support: bool = False
     """The task scores steps in torch on a device (:meth:`device_reward`), so the resident
-    environment (:mod:`rxr_bench.resident_env`) can train it without the host."""
+    environment (:mod:`rxr_bench.envs.resident`) can train it without the host."""
 
     def device_reward(
         self, readout: DeviceReadout, episodes: DeviceEpisodes, turn: torch.Tensor, dt: float

@@ -24,7 +24,7 @@ from benchmarks import (
     test_tree_speed,
 )
 from rxr_bench.envs import BatchedTaskEnv, EpisodeBatch
-from rxr_bench.ppo import PPOTrainer
+from rxr_bench.training.ppo import PPOTrainer
 from rxr_bench.tree.grrt import Grower
 
 pytestmark = pytest.mark.serial  # ratios of timings: alone on the machine (beside another

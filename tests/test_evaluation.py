@@ -17,15 +17,15 @@ from rxr_bench.budgets import get_budget
 from rxr_bench.build import build_simulator
 from rxr_bench.cli import main
 from rxr_bench.envs import EpisodeBatch, build_parts, load_task
-from rxr_bench.evalset import EVAL_SET_VERSION, build_eval_set
+from rxr_bench.evaluation.evalset import EVAL_SET_VERSION, build_eval_set
+from rxr_bench.evaluation.reference import reference_policy
 from rxr_bench.grasp import PLACEMENT_SHIFT
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOConfig
 from rxr_bench.protocols import EpisodePlan, EpisodeRecords, plan_starts, run_episodes
-from rxr_bench.reference import reference_policy
 from rxr_bench.resets import episode_check
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.runner import Run, deterministic, evaluate_policy, load_protocols
+from rxr_bench.training.ppo import ActorCritic, PPOConfig
 from rxr_bench.tree.store import TreeStore
 from rxr_bench_plugins.protocols.returns import Returns
 from rxr_bench_plugins.protocols.revolutions import Revolutions

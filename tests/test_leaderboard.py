@@ -13,7 +13,7 @@ import pytest
 from scipy import stats
 
 from rxr_bench.cli import main
-from rxr_bench.stats import bootstrap_ci, iqm
+from rxr_bench.results.stats import bootstrap_ci, iqm
 from tests.planted import plant_run, planted
 
 
@@ -188,7 +188,7 @@ def test_bad_input_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixt
 
 def test_the_command_line_offers_every_leaderboard_format() -> None:
     from rxr_bench.cli_results import LEADERBOARD_FORMATS
-    from rxr_bench.leaderboard import FORMATS
+    from rxr_bench.results.leaderboard import FORMATS
 
     assert LEADERBOARD_FORMATS == FORMATS
 

@@ -18,13 +18,13 @@ import torch
 
 from rxr_bench.budgets import Budget, get_budget, override
 from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, GaussianActor, PPOConfig, PPOTrainer
 from rxr_bench.pretraining import PretrainContext
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.runner import Run
-from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.training.ppo import ActorCritic, GaussianActor, PPOConfig, PPOTrainer
 from tests.conftest import PYBULLET_SMOKE, SCRIPTS, CliRunner
 
 METHODS = ["rxr", "rxr_ipt", "sgs", "er", "fi", "fi_ipt", "gc"]
@@ -133,7 +133,7 @@ def test_validation_chooses_the_weights_a_run_is_evaluated_with(
     """A smoke run that validates before training and every 2,048 steps is evaluated with
     the weights that scored best on the validation states (states of their own trees, none
     of them an evaluation state), and ``evaluate`` uses the same weights."""
-    from rxr_bench.evalset import VALIDATION, build_eval_set
+    from rxr_bench.evaluation.evalset import VALIDATION, build_eval_set
 
     directory = tmp_path / "rxr"
     budget = override(get_budget("smoke"), VALIDATES[1::2])
@@ -412,7 +412,7 @@ def test_run_usage_errors_exit_2(cli_inline: CliRunner, tmp_path: Path) -> None:
 def test_ppo_overrides_are_recorded_and_used(tmp_path: Path) -> None:
     """``--ppo`` reaches the trainer (the checkpoint's actor has the asked-for widths and
     std), and both the request and the configuration record it."""
-    from rxr_bench.ppo_config import ppo_overrides
+    from rxr_bench.training.ppo_config import ppo_overrides
 
     overrides = ppo_overrides(["hidden=64,32", "init_std=0.3", "gamma=0.99"])
     assert overrides == {"hidden": (64, 32), "init_std": 0.3}  # gamma is the default

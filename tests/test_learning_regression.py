@@ -26,11 +26,11 @@ import torch
 
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOConfig, PPOTrainer, torch_threads
 from rxr_bench.protocols import EpisodePlan, run_episodes
 from rxr_bench.runner import RUN_TORCH_THREADS, deterministic
-from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.training.ppo import ActorCritic, PPOConfig, PPOTrainer, torch_threads
 
 TRAIN_STEPS = 40_960
 COPIES, ROLLOUT = 16, 128

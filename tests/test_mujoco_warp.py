@@ -20,15 +20,15 @@ from rxr_bench.build import build_simulator
 from rxr_bench.checks import run_sim_checks
 from rxr_bench.control import setpoint_profile
 from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.envs.resident import ResidentEpisodeBatch, ResidentTorchEnv, offers_resident_worlds
+from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOTrainer
-from rxr_bench.ppo_config import PPOConfig
-from rxr_bench.resident_env import ResidentEpisodeBatch, ResidentTorchEnv, offers_resident_worlds
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.runner import Run
 from rxr_bench.simulator import PhysicsParams
-from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.training.ppo import ActorCritic, PPOTrainer
+from rxr_bench.training.ppo_config import PPOConfig
 
 if importlib.util.find_spec("mujoco_warp") is None:
     if os.environ.get("CI"):

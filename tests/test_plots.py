@@ -11,8 +11,8 @@ from scipy import stats
 
 from rxr_bench.build import build_simulator
 from rxr_bench.cli import main
-from rxr_bench.plots import curve_lines, growth_lines
 from rxr_bench.plugins import get_registry
+from rxr_bench.results.plots import curve_lines, growth_lines
 from rxr_bench.tree.cache import grow_or_load
 from rxr_bench.tree.grrt import TreeParams
 from rxr_bench.tree.store import TreeStore

@@ -7,7 +7,8 @@ import torch
 from tensordict import TensorDict
 
 from rxr_bench.envs import EpisodeBatch, build_parts
-from rxr_bench.ppo import (
+from rxr_bench.envs.torch_env import RxrTorchEnv
+from rxr_bench.training.ppo import (
     LR_RANGE,
     ActorCritic,
     GaussianActor,
@@ -15,7 +16,6 @@ from rxr_bench.ppo import (
     PPOTrainer,
     scaled_rewards,
 )
-from rxr_bench.torch_env import RxrTorchEnv
 
 
 def test_the_untrained_actor_holds_still_and_the_gain_is_what_does_it() -> None:

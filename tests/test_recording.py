@@ -14,10 +14,10 @@ from mcap.reader import make_reader
 from rxr_bench.budgets import get_budget
 from rxr_bench.cli import main
 from rxr_bench.envs import EpisodeBatch, build_parts
-from rxr_bench.evalset import build_eval_set
-from rxr_bench.ppo import ActorCritic, PPOConfig
+from rxr_bench.evaluation.evalset import build_eval_set
 from rxr_bench.protocols import EpisodePlan, run_episodes
 from rxr_bench.recording import Recorder, read_recording
+from rxr_bench.training.ppo import ActorCritic, PPOConfig
 from rxr_bench.tree.store import TreeStore
 
 

@@ -9,9 +9,9 @@ import pytest
 
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import ActorCritic, PPOConfig
-from rxr_bench.torch_env import RxrTorchEnv
+from rxr_bench.training.ppo import ActorCritic, PPOConfig
 
 COPIES = 4
 

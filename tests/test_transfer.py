@@ -9,12 +9,12 @@ import pytest
 
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
+from rxr_bench.envs.torch_env import RxrTorchEnv
+from rxr_bench.envs.transfer import STAGES, active_stages
 from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.rotations import quat_from_axis_angle, quat_multiply
 from rxr_bench.task import EpisodeVars
-from rxr_bench.torch_env import RxrTorchEnv
-from rxr_bench.transfer import STAGES, active_stages
 
 
 @pytest.fixture(scope="module")

@@ -33,14 +33,14 @@ def watch(run: Path) -> None:
 
 def score(snaps: Path) -> None:
     from rxr_bench.budgets import get_budget
-    from rxr_bench.evalset import (
+    from rxr_bench.evaluation.evalset import (
         EVAL_SET_SEED,
         EVAL_TREE_SEED,
         VALIDATION_SET_SEED,
         VALIDATION_TREE_SEED,
         build_state_set,
     )
-    from rxr_bench.validation import Validator
+    from rxr_bench.training.validation import Validator
 
     task, sim = parts()
     budget = replace(get_budget("small"), eval_tree_nodes=1000, eval_tree_count=1)

@@ -13,8 +13,8 @@ from rxr_bench.build import build_simulator
 from rxr_bench.envs import load_task
 from rxr_bench.hand import HAND, HandSpec
 from rxr_bench.plugins import get_registry
-from rxr_bench.ppo import deterministic
 from rxr_bench.runner import Run
+from rxr_bench.training.ppo import deterministic
 
 Policy = Callable[[np.ndarray], np.ndarray]
 

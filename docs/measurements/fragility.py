@@ -31,7 +31,7 @@ from common import parts, training_source
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import EpisodeBatch
-from rxr_bench.evalset import build_eval_set
+from rxr_bench.evaluation.evalset import build_eval_set
 from rxr_bench.hand import HAND
 from rxr_bench.task import ACTION_SCALE
 

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 from common import checkpoint_policy, hold, parts, summary, training_source
 
-from rxr_bench.evalset import EvalSet
-from rxr_bench.validation import Validator
+from rxr_bench.evaluation.evalset import EvalSet
+from rxr_bench.training.validation import Validator
 
 task, sim = parts()
 states = training_source(sim).states()

@@ -21,7 +21,7 @@ from common import Policy, checkpoint_policy, hold, parts
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import EpisodeBatch
-from rxr_bench.evalset import build_eval_set
+from rxr_bench.evaluation.evalset import build_eval_set
 from rxr_bench.plugins import get_registry
 
 LATE = 40

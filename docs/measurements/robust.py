@@ -17,8 +17,8 @@ import argparse
 from common import hold, jitter_check, keep_robust, parts, summary, training_source
 
 from rxr_bench.budgets import get_budget
-from rxr_bench.evalset import build_eval_set
-from rxr_bench.validation import Validator
+from rxr_bench.evaluation.evalset import build_eval_set
+from rxr_bench.training.validation import Validator
 
 parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
 parser.add_argument("--jitter", type=float, default=0.0375)

@@ -15,8 +15,8 @@ from pathlib import Path
 from common import checkpoint_policy, hold, parts, summary
 
 from rxr_bench.budgets import get_budget
-from rxr_bench.evalset import EVAL_SET_SEED, build_state_set
-from rxr_bench.validation import Validator
+from rxr_bench.evaluation.evalset import EVAL_SET_SEED, build_state_set
+from rxr_bench.training.validation import Validator
 
 task, sim = parts()
 budget = replace(get_budget("small"), eval_tree_nodes=1000, eval_tree_count=1)

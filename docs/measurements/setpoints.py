@@ -18,7 +18,7 @@ from common import checkpoint_policy, parts
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import EpisodeBatch
-from rxr_bench.evalset import build_eval_set
+from rxr_bench.evaluation.evalset import build_eval_set
 
 SNAPSHOTS = (1, 5, 10, 30, 100)
 task, sim = parts()

@@ -57,13 +57,13 @@ from common import hold, jitter_check, keep_robust, parts, summary, training_sou
 
 from rxr_bench import envs
 from rxr_bench.budgets import get_budget
-from rxr_bench.evalset import EvalSet, build_eval_set
-from rxr_bench.ppo import ActorCritic, PPOTrainer, deterministic
-from rxr_bench.ppo_config import ppo_config, ppo_overrides
+from rxr_bench.envs.torch_env import RxrTorchEnv
+from rxr_bench.evaluation.evalset import EvalSet, build_eval_set
 from rxr_bench.simulator import STANDARD_GRAVITY
 from rxr_bench.task import ACTION_SCALE
-from rxr_bench.torch_env import RxrTorchEnv
-from rxr_bench.validation import Validator
+from rxr_bench.training.ppo import ActorCritic, PPOTrainer, deterministic
+from rxr_bench.training.ppo_config import ppo_config, ppo_overrides
+from rxr_bench.training.validation import Validator
 
 TRAINING = {"pose": 0.0, "obs_noise": 0.0}
 """The training-only pose penalty's weight and observation noise; main() sets them to 0

@@ -6,8 +6,8 @@ from collections.abc import Callable
 from dataclasses import fields
 
 from rxr_bench import hookimpl
+from rxr_bench.envs.transfer import SimToRealLimits
 from rxr_bench.specs import HardwareTargetSpec, Option
-from rxr_bench.transfer import SimToRealLimits
 
 SIM2REAL_HELP = {
     "latency": "actuation latency (s), paper: 0.05",

@@ -16,7 +16,7 @@ paper's value:
   centre of mass for the period.
 
 The values and our readings of what the paper leaves open live in
-:class:`rxr_bench.transfer.SimToRealLimits`, which training for transfer shares.
+:class:`rxr_bench.envs.transfer.SimToRealLimits`, which training for transfer shares.
 
 The ``sim`` target is the same loop with every limit off: the plain-simulation column that
 the sim-to-real gap is measured against. Trials are consecutive, each homing to the object's
@@ -36,6 +36,7 @@ from dataclasses import asdict, replace
 import numpy as np
 
 from rxr_bench.build import build_simulator
+from rxr_bench.envs.transfer import NO_LIMITS, SimToRealLimits
 from rxr_bench.hardware import (
     HandReading,
     HardwareTarget,
@@ -46,7 +47,6 @@ from rxr_bench.hardware import (
 from rxr_bench.plugins import get_registry
 from rxr_bench.simulator import Simulator
 from rxr_bench.task import HELD_TIPS, fallen, twist_about_z
-from rxr_bench.transfer import NO_LIMITS, SimToRealLimits
 
 
 class SimulatedMonitor(TrialMonitor):

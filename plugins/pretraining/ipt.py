@@ -46,16 +46,16 @@ from typing import Any
 import numpy as np
 import torch
 
-from rxr_bench.ppo import (
+from rxr_bench.pretraining import PretrainContext, Pretrainer
+from rxr_bench.progress import Progress
+from rxr_bench.task import ACTION_SCALE
+from rxr_bench.training.ppo import (
     LEARNING_THREADS,
     GaussianActor,
     PPOConfig,
     torch_threads,
     value_targets,
 )
-from rxr_bench.pretraining import PretrainContext, Pretrainer
-from rxr_bench.progress import Progress
-from rxr_bench.task import ACTION_SCALE
 from rxr_bench.tree.forest import grow_forest
 from rxr_bench.tree.grrt import Tree, TreeParams
 from rxr_bench.tree.paths import PathSet

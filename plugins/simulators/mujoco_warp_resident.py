@@ -3,7 +3,7 @@
 :meth:`MujocoWarpSimulator.resident` returns :class:`WarpWorlds`: ``n`` worlds whose physics
 state lives in one MuJoCo Warp ``Data`` on the simulator's device for as long as training
 runs. Torch sees the device arrays through Warp's interop (``wp.to_torch``: the same memory,
-no copy), so the resident environment (:mod:`rxr_bench.resident_env`) reads readouts and
+no copy), so the resident environment (:mod:`rxr_bench.envs.resident`) reads readouts and
 writes controls as torch tensors on the device, and nothing of the physics crosses to the
 host per control period. The host path (:meth:`MujocoWarpSimulator.step`) uploads every
 state and downloads every result each period instead.
@@ -31,7 +31,7 @@ import numpy as np
 import torch
 import warp as wp
 
-from rxr_bench.device_readout import DeviceReadout, quat_rotate
+from rxr_bench.envs.device_readout import DeviceReadout, quat_rotate
 from rxr_bench.errors import UsageError
 from rxr_bench.simulator import MAX_SPEED
 from rxr_bench_plugins.simulators.mujoco_warp_backend import FATAL_OVERFLOW, MujocoWarpSimulator

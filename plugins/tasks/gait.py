@@ -64,8 +64,8 @@ from rxr_bench.task import DROP_PENALTY, MIN_TIPS_FOR_GRASP, EpisodeVars, Task
 if TYPE_CHECKING:
     import torch
 
-    from rxr_bench.device_readout import DeviceReadout
-    from rxr_bench.resident_env import DeviceEpisodes
+    from rxr_bench.envs.device_readout import DeviceReadout
+    from rxr_bench.envs.resident import DeviceEpisodes
 
 ROTATION_CLIP = 0.06
 """rad per step: rotation rate is rewarded up to 0.6 rad/s (the paper's real hand turned at
@@ -102,7 +102,7 @@ class Gait(Task):
       (``w`` the clipped rotation rate), equal to the maximising term up to the target and
       falling beyond it;
     - ``transfer``: train for transfer, the real hand's limits (and the tracking, when a
-      target speed is set) switched on one after another (:mod:`rxr_bench.transfer`).
+      target speed is set) switched on one after another (:mod:`rxr_bench.envs.transfer`).
     """
 
     name = "gait"
@@ -144,7 +144,7 @@ class Gait(Task):
         reward = rotation + ALIVE * held - np.minimum(penalty, PENALTY_CAP)
         return reward, np.zeros(len(reward), dtype=bool)
 
-    # -- the same in torch, for the resident environment (rxr_bench.resident_env) ----------
+    # -- the same in torch, for the resident environment (rxr_bench.envs.resident) ----------
     device_reward_support = True
 
     def device_drop_reward(self, episodes: DeviceEpisodes) -> torch.Tensor:

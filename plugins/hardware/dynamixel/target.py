@@ -51,6 +51,7 @@ from typing import IO, Any
 
 import numpy as np
 
+from rxr_bench.envs.transfer import SimToRealLimits
 from rxr_bench.errors import HardwareError, UsageError
 from rxr_bench.grasp import design_grasp
 from rxr_bench.hardware import (
@@ -67,7 +68,6 @@ from rxr_bench.hardware import (
 from rxr_bench.interrupts import raise_interrupt
 from rxr_bench.loop_clock import PeriodClock
 from rxr_bench.plugins import get_registry
-from rxr_bench.transfer import SimToRealLimits
 from rxr_bench_plugins.hardware.dynamixel.bus import Bus, BusError
 from rxr_bench_plugins.hardware.dynamixel.control_table import (
     ALERT,

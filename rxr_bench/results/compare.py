@@ -61,7 +61,8 @@ def _verdict(baseline: dict[str, Any], current: float, lower_is_better: bool) ->
 
 
 def compare(current: dict[str, Any], baseline: dict[str, Any]) -> list[CellChange]:
-    """Every cell in both leaderboards (as :func:`rxr_bench.leaderboard.build` makes them)."""
+    """Every cell in both leaderboards (as :func:`rxr_bench.results.leaderboard.build` makes
+    them)."""
     ours = {_key(t): t for t in current["tables"]}
     changes = []
     for table in baseline["tables"]:
@@ -116,7 +117,7 @@ def format_changes(changes: list[CellChange]) -> str:
         "verdict",
     ]
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    from rxr_bench.leaderboard import cell_text
+    from rxr_bench.results.leaderboard import cell_text
 
     for c in changes:
         lines.append(

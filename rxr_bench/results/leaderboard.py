@@ -3,7 +3,7 @@
 One table per task, protocol and leaderboard metric: rows are objects (grouped easy, medium,
 hard, with a stratified "all" row for a category of several objects), columns are methods,
 and each cell the interquartile mean over seeds with its 95 % bootstrap interval and the
-number of seeds (:mod:`rxr_bench.stats`). Each row records the simulator and the commits its
+number of seeds (:mod:`rxr_bench.results.stats`). Each row records the simulator and the commits its
 runs came from; each table the budget, suite, evaluation-set and protocol versions.
 
 A table never mixes what is not comparable: runs of different budgets (name or version),
@@ -29,8 +29,8 @@ import pandas as pd
 from rxr_bench.cross_engine import load_engine_results
 from rxr_bench.errors import UsageError
 from rxr_bench.hardware import load_target_results
+from rxr_bench.results.stats import CONFIDENCE, RESAMPLES, bootstrap_ci, difference_ci, iqm
 from rxr_bench.simulator import engine_label
-from rxr_bench.stats import CONFIDENCE, RESAMPLES, bootstrap_ci, difference_ci, iqm
 
 LEADERBOARD_VERSION = "2"
 REFERENCE = "hold"

@@ -3,7 +3,7 @@
 :class:`DeviceReadout` has :class:`rxr_bench.simulator.Readout`'s fields, as float64 (bool,
 int64) tensors on the device of the worlds they describe (:class:`ResidentWorlds`), and the
 quaternion helpers here are :mod:`rxr_bench.rotations`' and :mod:`rxr_bench.task`'s in
-torch, so the resident environment (:mod:`rxr_bench.resident_env`) computes what the host
+torch, so the resident environment (:mod:`rxr_bench.envs.resident`) computes what the host
 environment computes without bringing the physics to the host.
 """
 

@@ -23,7 +23,7 @@ import numpy as np
 from scipy import stats
 
 from rxr_bench.errors import UsageError
-from rxr_bench.leaderboard import category_key, collect
+from rxr_bench.results.leaderboard import category_key, collect
 from rxr_bench.tree.cache import statistics
 from rxr_bench.tree.store import TreeStore
 

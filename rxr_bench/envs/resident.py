@@ -5,7 +5,7 @@ resident worlds (:meth:`Simulator.resident`: MuJoCo Warp keeps them on its GPU, 
 Warp's CPU device): the worlds' states stay on the device between control periods, the
 readout is read there, the task scores the step there (``Task.device_reward``) and the
 observations are built there, all as torch tensors. :class:`ResidentTorchEnv` is
-:class:`rxr_bench.torch_env.RxrTorchEnv` over it, so torchrl's collector, the policy and PPO
+:class:`rxr_bench.envs.torch_env.RxrTorchEnv` over it, so torchrl's collector, the policy and PPO
 run on the device too (``PPOTrainer`` puts the networks where the environment is).
 
 What still crosses to the host per control period: whether any copy finished (the done
@@ -32,14 +32,14 @@ import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 
-from rxr_bench.device_readout import DeviceReadout, canonical_quat, twist_about_z
 from rxr_bench.envs import EpisodeBatchBase
+from rxr_bench.envs.device_readout import DeviceReadout, canonical_quat, twist_about_z
+from rxr_bench.envs.torch_env import INFO_KEYS, RxrTorchEnv
 from rxr_bench.errors import PolicyError, UsageError
 from rxr_bench.grasp import DROP_MARGIN
 from rxr_bench.resets import ResetSource
 from rxr_bench.simulator import Readout, Simulator
 from rxr_bench.task import ACTION_SCALE, Task
-from rxr_bench.torch_env import INFO_KEYS, RxrTorchEnv
 
 
 def offers_resident_worlds(sim: Simulator, task: Task) -> bool:

@@ -6,6 +6,11 @@ simulator's batched step; :class:`TaskEnv` (a ``gymnasium.Env``) is a batch of o
 autoreset (same-step: a finished copy is reset at once; its last observation is in
 ``info["final_obs"]``). Both take their start states from a reset source, or from the
 object's documented initial grasp when none is given.
+
+The environment stage's other modules: the torchrl ``EnvBase`` the trainer steps
+(:mod:`.torch_env`), the batch kept resident on a simulator's device (:mod:`.resident`, its
+readouts as tensors in :mod:`.device_readout`) and the real hand's limits switched on for
+transfer training (:mod:`.transfer`).
 """
 
 from __future__ import annotations
@@ -19,12 +24,12 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from rxr_bench.build import build_simulator, parse_options
+from rxr_bench.envs.transfer import TransferCurriculum
 from rxr_bench.errors import PolicyError, UsageError
 from rxr_bench.numeric import finite
 from rxr_bench.plugins import get_registry
 from rxr_bench.simulator import PhysicsParams, Readout, Simulator
 from rxr_bench.task import ACTION_SCALE, EpisodeVars, Task
-from rxr_bench.transfer import TransferCurriculum
 
 PALMS = ("down", "up")
 ENV_ID_VERSION = 1
@@ -82,7 +87,7 @@ def build_parts(
 
 class EpisodeBatchBase:
     """What every batch of N episodes shares, wherever its copies are stepped (the host's
-    :class:`EpisodeBatch`, :class:`rxr_bench.resident_env.ResidentEpisodeBatch` on a
+    :class:`EpisodeBatch`, :class:`rxr_bench.envs.resident.ResidentEpisodeBatch` on a
     device): the task, simulator and reset source, the spaces, and where new episodes
     start."""
 

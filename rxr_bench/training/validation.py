@@ -3,7 +3,7 @@ the checkpoint a run is evaluated with.
 
 Every ``budget.validation_every`` PPO steps (and once before the first update) the trainer
 runs the current deterministic policy for one episode from each of the budget's
-``validation_states`` validation states (:data:`rxr_bench.evalset.VALIDATION`: drawn as
+``validation_states`` validation states (:data:`rxr_bench.evaluation.evalset.VALIDATION`: drawn as
 the evaluation set is, from trees grown with seeds of their own) and scores them as the
 ``returns`` protocol does (mean return and drop rate, with the mean rotation). The run
 keeps the weights that scored the highest mean validation return (the earliest on a tie)
@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from rxr_bench.evalset import EvalSet
+from rxr_bench.evaluation.evalset import EvalSet
 from rxr_bench.protocols import EpisodePlan, run_episodes
 from rxr_bench.simulator import Simulator
 from rxr_bench.task import Task

@@ -5,7 +5,7 @@ The actor sees the policy observation, the critic the privileged one (the task's
 replay buffer; this module provides the networks, observation normalisation, the training
 loop, checkpoints and the learning curve.
 
-Hyper-parameters and their reasons are in :class:`~rxr_bench.ppo_config.PPOConfig` (one
+Hyper-parameters and their reasons are in :class:`~rxr_bench.training.ppo_config.PPOConfig` (one
 place; every task uses them, as the paper trains all its tasks with one asymmetric-critic
 PPO).
 """
@@ -35,12 +35,12 @@ from torchrl.objectives import ClipPPOLoss
 from torchrl.objectives.value import GAE
 
 from rxr_bench.atomic import write_bytes
-from rxr_bench.checkpoints import read_checkpoint, to_arrays, to_tensors
+from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.errors import UsageError
 from rxr_bench.hand import HAND
-from rxr_bench.ppo_config import LR_RANGE, PPOConfig
-from rxr_bench.torch_env import RxrTorchEnv
-from rxr_bench.validation import better
+from rxr_bench.training.checkpoints import read_checkpoint, to_arrays, to_tensors
+from rxr_bench.training.ppo_config import LR_RANGE, PPOConfig
+from rxr_bench.training.validation import better
 
 if TYPE_CHECKING:
     from rxr_bench.envs import EpisodeBatch
@@ -442,7 +442,7 @@ class PPOTrainer:
 
     def load(self) -> None:
         """Continue from the checkpoint exactly (a damaged one is a
-        :class:`~rxr_bench.checkpoints.CheckpointError`)."""
+        :class:`~rxr_bench.training.checkpoints.CheckpointError`)."""
         state = read_checkpoint(self.checkpoint, resume=True)
         self.net.load_state_dict(state["net"])
         self.optimizer.load_state_dict(state["optimizer"])
@@ -535,7 +535,7 @@ class PPOTrainer:
 
     def validate(self) -> None:
         """Score the deterministic policy on the validation states; keep it if it is the best
-        so far (:mod:`rxr_bench.validation`)."""
+        so far (:mod:`rxr_bench.training.validation`)."""
         if self.validator is None or self.validate_every <= 0:
             return
         row = self.validator(deterministic(self.net), self.steps)

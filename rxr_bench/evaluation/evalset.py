@@ -51,7 +51,7 @@ seeds (0 by default)."""
 EVAL_SET_SEED = 20_240_601
 """Seed that draws the evaluation states from the paths, and the goals."""
 VALIDATION_TREE_SEED = 2_000_003
-"""Growth seed of validation trees (:mod:`rxr_bench.validation`): neither a training tree's
+"""Growth seed of validation trees (:mod:`rxr_bench.training.validation`): neither a training tree's
 nor the evaluation tree's, so choosing a checkpoint on them never looks at evaluation states."""
 VALIDATION_SET_SEED = 20_240_602
 EVAL_PATH_SHARE = 0.2
@@ -121,7 +121,7 @@ class StateSetKind:
 
 EVALUATION = StateSetKind(EVAL_TREE_SEED, EVAL_SET_SEED, "eval_episodes")
 VALIDATION = StateSetKind(VALIDATION_TREE_SEED, VALIDATION_SET_SEED, "validation_states")
-"""The states training validates on (:mod:`rxr_bench.validation`): drawn as the evaluation
+"""The states training validates on (:mod:`rxr_bench.training.validation`): drawn as the evaluation
 set is, from as many trees of the same size with seeds of their own."""
 
 
