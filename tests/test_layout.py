@@ -12,11 +12,14 @@ import rxr_bench
 
 ROOT = Path(rxr_bench.__file__).parent
 
+ORCHESTRATION = ("runner", "sweep", "cli", "cli_results")
+"""The modules that run the stages: no stage folder imports them."""
+
 LOWER_STAGES_NEVER_IMPORT = {
-    "rxr_bench.envs": ("training", "evaluation", "results", "runner", "sweep", "cli"),
-    "rxr_bench.evaluation": ("training", "results", "runner", "sweep", "cli"),
-    "rxr_bench.training": ("results", "runner", "sweep", "cli"),
-    "rxr_bench.results": ("training", "runner", "sweep", "cli"),
+    "rxr_bench.envs": ("training", "evaluation", "results", *ORCHESTRATION),
+    "rxr_bench.evaluation": ("training", "results", *ORCHESTRATION),
+    "rxr_bench.training": ("results", *ORCHESTRATION),
+    "rxr_bench.results": ("training", *ORCHESTRATION),
 }
 """Each stage folder and the core modules or folders it must not import directly."""
 
@@ -121,6 +124,6 @@ def test_stage_folders_import_down_the_flow_only() -> None:
                 continue
             for target in imported:
                 name = target.removeprefix("rxr_bench.")
-                if name.split(".")[0] in banned or name.startswith("cli"):
+                if name.split(".")[0] in banned:
                     wrong.append(f"{module} imports {target}")
     assert wrong == []
