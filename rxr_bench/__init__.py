@@ -10,9 +10,13 @@ from rxr_bench.hookspecs import hookimpl
 
 __version__ = "0.1.0"
 
-SUITE_VERSION = "0.2"
+SUITE_VERSION = "0.3"
 """Version of the benchmark as a whole. Bumped whenever a shared definition changes what it
 computes; results from different suite versions never share a leaderboard cell.
+
+0.3: the shared trainer's defaults changed what every trained method computes: a pose
+penalty about the start grasp (``PPOConfig.pose_penalty``), the finger-symmetric actor and
+an initial action std of 0.1.
 
 0.2: the shared trainer changed what every trained method computes: the actor starts from
 holding still (``PPOConfig.actor_output_gain``)."""

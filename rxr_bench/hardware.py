@@ -222,15 +222,18 @@ class HardwareTarget(ABC):
         self.stop()
 
 
-def hardware_observation(task: Task, reading: HandReading) -> np.ndarray:
-    """The policy observation a hand can give: ``[q, setpoint, touch]``."""
+def hardware_observation(task: Task, reading: HandReading, start: np.ndarray) -> np.ndarray:
+    """The policy observation a hand can give: ``[q, setpoint, touch]``, relative to the
+    trial's ``start`` setpoints for a start-relative task (as in simulation, where an
+    episode's start is its first setpoints)."""
     if task.includes_orientation or task.includes_goal:
         raise UsageError(
             f"task '{task.name}' needs the object orientation in its policy observation, "
             "which a hand does not sense; hardware targets run tasks whose policy sees "
             "joints and touch alone (gait)"
         )
-    return task.sensed_observation(reading.q, reading.setpoint, reading.touch).astype(np.float32)
+    observation = task.sensed_observation(reading.q, reading.setpoint, reading.touch, start)
+    return observation.astype(np.float32)
 
 
 def next_setpoint(hand: HandSpec, setpoint: np.ndarray, action: np.ndarray) -> np.ndarray:
@@ -255,9 +258,10 @@ def run_trial(
     steps, held = 0, 0
     try:
         reading = target.home(trial)
+        start = np.array(reading.setpoint, dtype=float)
         monitor.begin(trial)
         while steps < steps_max:
-            observation = hardware_observation(task, reading)
+            observation = hardware_observation(task, reading, start)
             action = np.asarray(policy(observation[None]), dtype=float).reshape(-1)
             reading = target.advance(next_setpoint(target.hand, reading.setpoint, action))
             steps += 1

@@ -88,6 +88,9 @@ class EpisodeVars:
     steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     speed_target: np.ndarray = field(default_factory=lambda: np.zeros(0))
     """Rotation speed (rad/s) the reward tracks; 0 = maximise (see the gait task)."""
+    start_setpoint: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    """The joint setpoints the episode started from (N, joints): what a task whose
+    observation is relative to the start (``Task.start_relative``) subtracts."""
 
     @classmethod
     def start(cls, readout: Readout, goal: np.ndarray, speed_target: float = 0.0) -> EpisodeVars:
@@ -100,6 +103,7 @@ class EpisodeVars:
             previous_error=quat_angle(quat, goal),
             steps=np.zeros(len(quat), dtype=int),
             speed_target=np.full(len(quat), float(speed_target)),
+            start_setpoint=readout.target.copy(),
         )
 
     def assign(self, index: np.ndarray, other: EpisodeVars) -> None:
@@ -141,6 +145,10 @@ class Task(ABC):
     """Policy observation includes the current object orientation."""
     includes_goal: bool = False
     """Policy observation includes the goal orientation."""
+    start_relative: bool = False
+    """The policy observation's joint angles and setpoints are offsets from the setpoints the
+    episode started from (``[q - s0, q_setpoint - s0, contacts]``), so every episode
+    begins from the same joint inputs whatever its grasp (see the gait task, version 4)."""
     target_speed: float = 0.0
     """Rotation speed (rad/s) the reward tracks instead of maximising (0 = maximise)."""
     transfer: bool = False
@@ -174,39 +182,63 @@ class Task(ABC):
     def policy_bounds(self, joint_ranges: np.ndarray, n_tips: int) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of the policy observation: joints within +-pi (their
         limits are soft under contact), setpoints within the joint ranges, contacts 0/1,
-        quaternion components within +-1."""
+        quaternion components within +-1; for a start-relative observation, the offsets
+        these allow (joints within +-2 pi, setpoints within +-the joint range's width)."""
         n = len(joint_ranges)
         quats = 4 * (self.includes_orientation + self.includes_goal)
-        low = np.concatenate(
-            [np.full(n, -np.pi), joint_ranges[:, 0], np.zeros(n_tips), -np.ones(quats)]
-        )
-        high = np.concatenate(
-            [np.full(n, np.pi), joint_ranges[:, 1], np.ones(n_tips), np.ones(quats)]
-        )
+        joints_low, joints_high = np.full(n, -np.pi), np.full(n, np.pi)
+        setpoints_low, setpoints_high = joint_ranges[:, 0], joint_ranges[:, 1]
+        if self.start_relative:
+            width = joint_ranges[:, 1] - joint_ranges[:, 0]
+            joints_low, joints_high = 2 * joints_low, 2 * joints_high
+            setpoints_low, setpoints_high = -width, width
+        low = np.concatenate([joints_low, setpoints_low, np.zeros(n_tips), -np.ones(quats)])
+        high = np.concatenate([joints_high, setpoints_high, np.ones(n_tips), np.ones(quats)])
         return low, high
 
-    @staticmethod
-    def sensed_observation(q: np.ndarray, setpoint: np.ndarray, touch: np.ndarray) -> np.ndarray:
+    def sensed_observation(
+        self,
+        q: np.ndarray,
+        setpoint: np.ndarray,
+        touch: np.ndarray,
+        start: np.ndarray | None = None,
+    ) -> np.ndarray:
         """The part of every policy observation a hand senses itself: ``[q, q_setpoint,
-        contacts]`` (what a hardware target feeds a policy)."""
+        contacts]``, or for a start-relative task ``[q - start, q_setpoint - start,
+        contacts]`` with ``start`` the setpoints the episode began from (what a hardware
+        target feeds a policy)."""
+        if self.start_relative:
+            if start is None:
+                raise ValueError(
+                    f"task '{self.name}' observes joints relative to the episode's start "
+                    "setpoints; pass them as start"
+                )
+            q, setpoint = q - start, setpoint - start
         return np.concatenate([q, setpoint, touch.astype(float)], axis=-1)
 
-    def policy_observation(self, readout: Readout, goal: np.ndarray) -> np.ndarray:
-        """Paper sec. 5.1: ``[q, q_setpoint, contacts]`` (+ orientation) (+ goal)."""
-        parts = [self.sensed_observation(readout.q, readout.target, readout.tip_contact)]
+    def policy_observation(
+        self, readout: Readout, goal: np.ndarray, start: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Paper sec. 5.1: ``[q, q_setpoint, contacts]`` (+ orientation) (+ goal), the joint
+        parts relative to ``start`` (the episode's start setpoints) for a start-relative
+        task."""
+        sensed = self.sensed_observation(readout.q, readout.target, readout.tip_contact, start)
+        parts = [sensed]
         if self.includes_orientation:
             parts.append(canonical_quat(readout.object_quat))
         if self.includes_goal:
             parts.append(canonical_quat(goal))
         return np.concatenate(parts, axis=-1)
 
-    def critic_observation(self, readout: Readout, goal: np.ndarray) -> np.ndarray:
+    def critic_observation(
+        self, readout: Readout, goal: np.ndarray, start: np.ndarray | None = None
+    ) -> np.ndarray:
         """The policy observation plus object pose, object velocity and the net contact force
         of each fingertip (the paper's privileged critic inputs)."""
         forces = finite(readout.tip_force).reshape(len(readout.q), -1)
         return np.concatenate(
             [
-                self.policy_observation(readout, goal),
+                self.policy_observation(readout, goal, start),
                 readout.object_pos,
                 canonical_quat(readout.object_quat),
                 readout.object_linvel,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -228,3 +229,28 @@ def test_every_option_of_every_command_is_documented() -> None:
         if option.startswith("--") and option != "--help" and option not in text
     ]
     assert not undocumented, f"options missing from README.md and docs/: {undocumented}"
+
+
+def test_a_run_of_another_task_version_is_refused_not_misread(
+    cli_inline: CliRunner, smoke_run: Path, tmp_path: Path
+) -> None:
+    """A run trained on an older gait (another observation) is refused by evaluate and by
+    --resume with a one-line error naming both versions, and nothing in it changes."""
+    old = tmp_path / "old-run"
+    shutil.copytree(smoke_run, old)
+    config = json.loads((old / "config.json").read_text())
+    config["components"]["task"]["version"] = "3"
+    (old / "config.json").write_text(json.dumps(config))
+    before = {p.name: p.read_bytes() for p in old.rglob("*") if p.is_file()}
+    evaluated = cli_inline("evaluate", str(old))
+    assert evaluated.returncode == 2
+    assert "was trained on task gait v3; this code defines gait v4" in _one_line_error(evaluated)
+    resumed = cli_inline("run", "--resume", str(old))
+    assert resumed.returncode == 2 and "gait v3" in _one_line_error(resumed)
+    config["components"]["task"]["version"] = "4"
+    config["suite_version"] = "0.2"
+    (old / "config.json").write_text(json.dumps(config))
+    resumed = cli_inline("run", "--resume", str(old))
+    assert resumed.returncode == 2 and "made by suite v0.2" in _one_line_error(resumed)
+    after = {p.name: p.read_bytes() for p in old.rglob("*") if p.is_file()}
+    assert after.keys() == before.keys() and after["status.json"] == before["status.json"]

@@ -74,6 +74,23 @@ def test_sim2real_holds_a_still_grasp_under_every_limit_and_varies_between_trial
     assert len({r.rotation for r in first}) == 3
 
 
+def test_a_trial_shows_the_policy_its_joints_relative_to_the_trials_start() -> None:
+    """Gait observes joints relative to the episode's start; on a target the start is the
+    homed grasp's setpoints, so the first observation's setpoint part is zero and a
+    policy's moves show up there as offsets from it, as in simulation."""
+    context = TargetContext("mujoco", "cube", "gait")
+    seen: list[np.ndarray] = []
+
+    def close_finger(observation: np.ndarray) -> np.ndarray:
+        seen.append(observation[0].copy())
+        return np.full((1, 15), 0.5)
+
+    run_trials(plain_sim(context), close_finger, GAIT, trials=1, trial_seconds=0.3)
+    assert len(seen) == 3
+    assert np.array_equal(seen[0][15:30], np.zeros(15))
+    assert np.all(seen[1][15:30] != 0.0) and np.all(np.abs(seen[2][15:30]) > np.abs(seen[1][15:30]))
+
+
 def test_sim2real_options_are_checked() -> None:
     context = TargetContext("mujoco", "cube", "gait")
     with pytest.raises(UsageError, match="friction_range must be below 1"):
@@ -133,7 +150,7 @@ def test_evaluate_on_sim2real_prints_the_table_and_the_leaderboard_shows_the_gap
         ("revolutions on hardware targets", "mean_speed"),
     }
     speed = tables[("revolutions on hardware targets", "mean_speed")]
-    assert speed["task_version"] == 'gait v3 {"transfer": true}'
+    assert speed["task_version"] == 'gait v4 {"transfer": true}'
     assert speed["methods"] == ["fi · sim", "fi · sim2real", "fi · sim2real gap"]
     cells = speed["rows"][0]["cells"]
     sim = json.loads((smoke_run / "targets" / "sim-revolutions.json").read_text())

@@ -242,6 +242,10 @@ def test_the_ipt_beta_option_scales_the_labels(shared_cache: Path) -> None:
     finally:
         sim.close()
     assert np.array_equal(obs1, obs2)
+    # Each state is observed as an episode starting there sees it (gait's start-relative
+    # joints): no setpoint offset, the joints' own offsets from their setpoints.
+    assert np.array_equal(obs2[:, 15:30], np.zeros_like(obs2[:, 15:30]))
+    assert np.abs(obs2[:, :15]).max() > 0
     unclipped = np.abs(labels2) < 1.0
     assert unclipped.any()
     assert np.allclose(labels1[unclipped], labels2[unclipped] / 2, atol=1e-6)

@@ -11,11 +11,14 @@ rotation).
 
 The run uses torch on one thread, as a run does (``runner.RUN_TORCH_THREADS``), whatever an
 earlier test left: the thread count changes float summation order, and a 40k-step policy is
-chaotic in it (seed 0 on two threads held every trial; on one it drops 6 of 10 after turning
-1.2-2.1 rad). So the test judges turning, not holding: measured on one thread, seeds 0-3,
-the trained actor's median rotation is 0.61-1.77 rad and at least 8 of 10 trials turn more
-than 0.3 rad; the untrained actor and ``hold`` turn at most 0.112 rad in any trial; the
-last fifth of training episodes return 12.7-30.4 more than the first fifth."""
+chaotic in it. It trains with the suite's PPO defaults (the symmetric actor, ``init_std``
+0.1) except the pose penalty, which is off: that shaping holds a policy near its start grasp
+by design, and at 41k steps from one grasp it kept seeds 1-3 to medians of 0.03-0.17 rad
+(seed 0: 0.52), so with it a broken trainer and a working one would look alike here. So the
+test judges turning. Measured with this configuration on one thread (suite 0.3, December
+22), seeds 0-3: the trained actor's median rotation is 0.71-1.37 rad and all 10 trials turn
+more than 0.3 rad, none dropping; the untrained actor and ``hold`` turn at most 0.102 rad in
+any trial; the last fifth of training episodes return 3.4-11.8 more than the first fifth."""
 
 from __future__ import annotations
 
@@ -59,10 +62,8 @@ def _learns_to_turn_the_cube(tmp_path) -> None:
         source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=SEED)
         batch = EpisodeBatch(task, sim, COPIES, "down", source)
         env = RxrTorchEnv(batch, source, seed=SEED)
-        config = PPOConfig()
-        net = ActorCritic.create(
-            batch.observation_space.shape[0], batch.critic_size, sim.hand.n_joints, config
-        )
+        config = PPOConfig(pose_penalty=0.0)  # see the module's docstring
+        net = ActorCritic.for_batch(batch, config)  # as a run makes it
         untrained = copy.deepcopy(net)
         trainer = PPOTrainer(env, net, config, TRAIN_STEPS, ROLLOUT, 4, 1024, SEED,
                              tmp_path / "checkpoint.pt")  # fmt: skip
@@ -75,7 +76,7 @@ def _learns_to_turn_the_cube(tmp_path) -> None:
     # training's own returns rose: the last fifth of episodes against the first fifth
     returns = [row["mean_return"] for row in trainer.curve if np.isfinite(row["mean_return"])]
     fifth = max(1, len(returns) // 5)
-    assert np.mean(returns[-fifth:]) > np.mean(returns[:fifth]) + 5.0, returns
+    assert np.mean(returns[-fifth:]) > np.mean(returns[:fifth]) + 2.0, returns
     # the untrained actor and holding still turn the cube by creep alone; the trained one
     # turns it from most placed grasps (before any drop), by a median of at least 0.4 rad
     assert abs(before).max() < 0.2 and abs(held).max() < 0.2, (before, held)

@@ -283,7 +283,7 @@ def test_ppo_on_the_resident_environment_trains_what_the_host_path_trains(engine
     through the checkpoint."""
     _, warp = engines
     task = load_task("gait")
-    config = PPOConfig(hidden=(16,))
+    config = PPOConfig(hidden=(16,), init_std=0.5)  # noisy enough that an episode ends
 
     def trainer(path, steps: int, host: bool = False) -> PPOTrainer:
         if host:

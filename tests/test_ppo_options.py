@@ -42,8 +42,8 @@ def test_rewards_are_shaped_and_scaled_on_a_copy() -> None:
         },
         batch_size=[2, 3],
     )
-    assert scaled_rewards(batch, PPOConfig()) is batch
-    shaped = scaled_rewards(batch, PPOConfig(action_penalty=0.1, reward_scale=0.5))
+    assert scaled_rewards(batch, PPOConfig(pose_penalty=0.0)) is batch
+    shaped = scaled_rewards(batch, PPOConfig(action_penalty=0.1, reward_scale=0.5, pose_penalty=0))
     # the action is clipped to the space (2 -> 1): (1 - 0.1 * 1) * 0.5
     assert torch.allclose(shaped.get(("next", "reward")), torch.full((2, 3, 1), 0.45))
     assert torch.equal(batch.get(("next", "reward")), torch.ones(2, 3, 1))
@@ -62,9 +62,40 @@ def test_the_effort_penalty_charges_the_setpoint_error_after_the_step() -> None:
         },
         batch_size=[2, 3],
     )
-    shaped = scaled_rewards(batch, PPOConfig(effort_penalty=2.0)).get(("next", "reward"))
+    config = PPOConfig(effort_penalty=2.0, pose_penalty=0.0)
+    shaped = scaled_rewards(batch, config).get(("next", "reward"))
     assert torch.allclose(shaped[0], torch.full((3, 1), 1.0 - 2.0 * 0.25))
     assert torch.allclose(shaped[1], torch.ones(3, 1))
+
+
+def test_the_pose_penalty_charges_the_setpoints_distance_from_the_episodes_start() -> None:
+    """Real MuJoCo: each step's TensorDict carries ``pose_offset``, the mean squared
+    distance of the setpoints from the episode's start (zero at a reset, growing as a
+    constant action moves them), and training's reward is the task's less
+    ``pose_penalty`` times it; the task's own reward is left as it was."""
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    try:
+        env = RxrTorchEnv(EpisodeBatch(task, sim, 2), None, seed=0)
+        first = env.reset()
+        start = env.batch.readout.target.copy()
+        action = torch.zeros(2, 15)
+        action[0, :3] = 0.5  # copy 0 moves three setpoints; copy 1 holds still
+        steps = [env.step(first.set("action", action))]
+        steps.append(env.step(steps[0]["next"].set("action", action)))
+        target = env.batch.readout.target
+    finally:
+        sim.close()
+    assert float(first["pose_offset"].abs().max()) == 0.0
+    offsets = [float(step["next", "pose_offset"][0]) for step in steps]
+    assert 0 < offsets[0] < offsets[1]
+    assert offsets[1] == pytest.approx(((target[0] - start[0]) ** 2).mean(), rel=1e-5)
+    assert float(steps[1]["next", "pose_offset"][1]) == 0.0
+    batch = torch.stack([step.select("action", ("next", "reward"), ("next", "pose_offset"))
+                         for step in steps], dim=1)  # fmt: skip
+    shaped = scaled_rewards(batch, PPOConfig(pose_penalty=4.5)).get(("next", "reward"))
+    reward = batch.get(("next", "reward"))
+    assert torch.allclose(shaped, reward - 4.5 * batch.get(("next", "pose_offset")))
+    assert float((reward - shaped)[0].min()) > 0 and torch.equal(shaped[1], reward[1])
 
 
 def test_the_adaptive_learning_rate_follows_the_kl(tmp_path) -> None:
@@ -184,5 +215,5 @@ def test_the_symmetric_actor_is_equivariant_and_the_plain_one_is_not() -> None:
         symmetric.log_std.copy_(torch.linspace(-2.0, 0.0, 15))
     std = symmetric(obs)[1][0].detach().numpy()
     assert np.allclose(std, std[np.asarray(action)])  # one std per joint and its images
-    with pytest.raises(Exception, match="finger_symmetry needs a task"):
-        GaussianActor(35, 15, PPOConfig(finger_symmetry=True))
+    plain = GaussianActor(35, 15, PPOConfig(finger_symmetry=True))  # a task without one
+    assert plain.turns is None and plain.backs is None

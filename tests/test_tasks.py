@@ -127,7 +127,7 @@ def test_gait_dropping_always_costs_more_than_staying(sim) -> None:
         drop = float(task.drop_reward(episodes)[0])
         assert drop == pytest.approx(DROP_PENALTY - cap * remaining)
         assert drop < -cap * remaining  # worse than the worst way of staying still
-    assert load_task("gait").version == get_registry().get("task", "gait").version == "3"
+    assert load_task("gait").version == get_registry().get("task", "gait").version == "4"
 
 
 # -- gait v3: what one episode ranks -------------------------------------------------------
@@ -254,14 +254,24 @@ def test_a_state_meeting_all_four_criteria_is_a_success(sim, name: str) -> None:
 def test_observations_follow_the_paper(sim) -> None:
     readout = sim.readout(sim.initial_state())
     goal = _turned(sim, 0.3).object_quat
-    sizes = {name: load_task(name).policy_observation(readout, goal).shape[-1] for name in
-             ("gait", "g2r", "reorient")}  # fmt: skip
+    start = readout.target
+    sizes = {name: load_task(name).policy_observation(readout, goal, start).shape[-1]
+             for name in ("gait", "g2r", "reorient")}  # fmt: skip
     assert sizes == {"gait": 35, "g2r": 39, "reorient": 43}
+    reorient = load_task("reorient").policy_observation(readout, goal)[0]
+    assert np.array_equal(reorient[:15], readout.q[0])  # absolute joints
+    assert np.array_equal(reorient[15:30], readout.target[0])
     gait = load_task("gait")
-    obs = gait.policy_observation(readout, goal)[0]
-    assert np.array_equal(obs[:15], readout.q[0])
-    assert np.array_equal(obs[15:30], readout.target[0])
+    assert gait.start_relative
+    obs = gait.policy_observation(readout, goal, start)[0]
+    assert np.array_equal(obs[:15], readout.q[0] - start[0])  # relative to the start
+    assert np.array_equal(obs[15:30], np.zeros(15))  # the start's own setpoints
     assert obs[30:].tolist() == [1.0] * 5
-    critic = gait.critic_observation(readout, goal)[0]
+    moved = start - 0.2
+    assert np.allclose(gait.policy_observation(readout, goal, moved)[0][15:30], 0.2)
+    with pytest.raises(ValueError, match="start setpoints"):
+        gait.policy_observation(readout, goal)
+    critic = gait.critic_observation(readout, goal, start)[0]
     assert critic.shape == (35 + 13 + 15,)
+    assert np.array_equal(critic[:35], obs)
     assert np.allclose(critic[-15:], readout.tip_force[0].ravel())

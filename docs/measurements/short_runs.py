@@ -8,6 +8,14 @@ the policy and critic see ``(setpoint - start) / K`` where they saw the setpoint
 is made here, around the real environment, for this experiment only; the benchmark's
 actions stay setpoint changes (docs/learning.md, "Why the policies are brittle").
 
+Since gait v4 and suite 0.3 (December 22) the benchmark itself observes joints relative to
+the episode's start and trains with ``pose_penalty`` 4.5, the symmetric actor and
+``init_std`` 0.1, which rows AA1-AA7 of docs/learning.md made here with ``--relative --pose
+4.5 init_std=0.1 finger_symmetry=true``: on the current code ``--relative`` changes nothing
+(it recomputes the same offsets) and ``--pose W`` comes on top of PPO's own ``pose_penalty``
+(``pose_penalty=0`` as a ``KEY=VALUE`` turns that off). The rows before v4 are reproduced by
+this script at the commit they were measured at (07fd940 for rows AA).
+
 With ``--leak L`` (below 1) actions stay setpoint changes, but every step also pulls the
 setpoints a fraction 1 - L of the way back to their start (see ``leak_setpoints``).
 

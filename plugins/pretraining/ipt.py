@@ -120,7 +120,11 @@ def _labelled(
         goal = tree.quat[np.array(list(edges.values()))]
     else:
         goal = np.repeat(tree.quat[:1], len(first_idx), axis=0)
-    observations = context.task.policy_observation(readout, goal).astype(np.float32)
+    # Each state observed as an episode started there would see it (a start-relative task's
+    # joint inputs relative to the state's own setpoints): training's episodes start on
+    # these path nodes.
+    observations = context.task.policy_observation(readout, goal, readout.target)
+    observations = observations.astype(np.float32)
     delta = tree.q[second_idx] - tree.q[first_idx]
     labels = np.clip(beta * delta / ACTION_SCALE, -1.0, 1.0).astype(np.float32)
     return observations, labels

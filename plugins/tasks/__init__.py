@@ -18,7 +18,7 @@ def register_tasks(register: Callable[[TaskSpec], None]) -> None:
             name="gait",
             description="Finger-gaiting: rotate the object about the hand's z axis",
             factory="rxr_bench_plugins.tasks.gait:Gait",
-            version="3",
+            version="4",
             options=(
                 Option("target_speed", float, 0.0, "rad/s the reward tracks (0 = maximise)"),
                 Option("transfer", bool, False, "train with the real hand's limits (curriculum)"),

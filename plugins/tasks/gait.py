@@ -16,7 +16,15 @@ so dropping always costs more than staying, however the grasp is doing: staying 
 most PENALTY_CAP per step (and earns the rotation), dropping forfeits that much for every
 remaining step and 10 more.
 
-Version 3 (this): what one episode ranks is gaiting's. Within one episode the task ranks
+Version 4 (this): the policy observes its joints relative to the episode's start. The
+observation is ``[q - s0, q_setpoint - s0, contacts]``, ``s0`` the setpoints the episode
+started from (the reward is version 3's). Every episode then begins from the same setpoint
+inputs (zero) whatever its grasp, so what a policy learns from the training tree's grasps
+is a motion about the start, not a map keyed on one tree's exact joint configurations,
+which the evaluation trees' grasps do not share (docs/learning.md, rows Y and AA: with
+absolute joints the best of these configurations dropped 34 % of evaluation states).
+
+Version 3: what one episode ranks is gaiting's. Within one episode the task ranks
 dropping < holding still < the best in-grasp twist (turn as far as the fingers reach, about
 2 rad, then hold) < sustained rotation at the real hand's speed (0.25-0.44 rad/s) with
 re-grasps (tests/test_tasks.py scores synthetic sequences of each, and rollouts recorded on
@@ -106,8 +114,9 @@ class Gait(Task):
     """
 
     name = "gait"
-    version = "3"
+    version = "4"
     episode_steps = EPISODE_STEPS
+    start_relative = True
 
     def __init__(self, target_speed: float = 0.0, transfer: bool = False) -> None:
         if not 0.0 <= target_speed <= MAX_TARGET_SPEED:

@@ -207,11 +207,13 @@ class EpisodeBatch(EpisodeBatchBase):
             self.transfer.load_state_dict(state["transfer"])
 
     def observe(self) -> np.ndarray:
-        obs = self.task.policy_observation(self.readout, self.episodes.goal)
+        episodes = self.episodes
+        obs = self.task.policy_observation(self.readout, episodes.goal, episodes.start_setpoint)
         return finite(obs).astype(np.float32)
 
     def critic_observe(self) -> np.ndarray:
-        obs = self.task.critic_observation(self.readout, self.episodes.goal)
+        episodes = self.episodes
+        obs = self.task.critic_observation(self.readout, episodes.goal, episodes.start_setpoint)
         return finite(obs).astype(np.float32)
 
     def check_actions(self, actions: np.ndarray) -> np.ndarray:
@@ -266,6 +268,7 @@ class EpisodeBatch(EpisodeBatchBase):
             "diverged": result.diverged,
             "terminated": terminated,
             "truncated": truncated,
+            "pose_offset": ((readout.target - self.episodes.start_setpoint) ** 2).mean(-1),
         }
         return outcome.reward, info
 

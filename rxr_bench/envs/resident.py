@@ -57,6 +57,7 @@ class DeviceEpisodes:
     rotation_z: torch.Tensor
     steps: torch.Tensor
     speed_target: torch.Tensor
+    start_setpoint: torch.Tensor
 
     @classmethod
     def start(cls, readout: DeviceReadout, speed_target: float) -> DeviceEpisodes:
@@ -67,6 +68,7 @@ class DeviceEpisodes:
             rotation_z=torch.zeros_like(quat[:, 0]),
             steps=torch.zeros(len(quat), dtype=torch.long, device=quat.device),
             speed_target=torch.full_like(quat[:, 0], float(speed_target)),
+            start_setpoint=readout.target.clone(),
         )
 
     def assign(self, index: torch.Tensor, other: DeviceEpisodes) -> None:
@@ -154,9 +156,14 @@ class ResidentEpisodeBatch(EpisodeBatchBase):
 
     def _policy_parts(self) -> list[torch.Tensor]:
         """``[q, q_setpoint, contacts]`` (+ the object's orientation for tasks that include
-        it), float64 (``Task.policy_observation``)."""
+        it), the joint parts less the episode's start setpoints for a start-relative task,
+        float64 (``Task.policy_observation``)."""
         readout = self.readout
-        parts = [readout.q, readout.target, readout.tip_contact.double()]
+        q, setpoint = readout.q, readout.target
+        if self.task.start_relative:
+            start = self.episodes.start_setpoint
+            q, setpoint = q - start, setpoint - start
+        parts = [q, setpoint, readout.tip_contact.double()]
         if self.task.includes_orientation:
             parts.append(canonical_quat(readout.object_quat))
         return parts
@@ -214,6 +221,7 @@ class ResidentEpisodeBatch(EpisodeBatchBase):
             "terminated": dropped,
             "truncated": truncated,
             "diverged": bad,
+            "pose_offset": ((readout.target - episodes.start_setpoint) ** 2).mean(-1),
         }
         return reward, info
 

@@ -21,7 +21,10 @@ from torchrl.envs import EnvBase
 from rxr_bench.envs import EpisodeBatch
 from rxr_bench.resets import ResetSource
 
-INFO_KEYS = ("rotation_z", "success", "dropped")
+INFO_KEYS = ("rotation_z", "success", "dropped", "pose_offset")
+"""Per-step outcomes every step's TensorDict carries: ``pose_offset`` is the mean squared
+distance (rad^2) of the setpoints from the episode's start, the pose penalty's measure
+(``PPOConfig.pose_penalty``)."""
 
 
 class RxrTorchEnv(EnvBase):

@@ -36,7 +36,6 @@ from torchrl.objectives.value import GAE
 
 from rxr_bench.atomic import write_bytes
 from rxr_bench.envs.torch_env import RxrTorchEnv
-from rxr_bench.errors import UsageError
 from rxr_bench.hand import HAND
 from rxr_bench.training.checkpoints import read_checkpoint, to_arrays, to_tensors
 from rxr_bench.training.ppo_config import LR_RANGE, PPOConfig
@@ -141,10 +140,7 @@ class GaussianActor(nn.Module):
             self.log_std.requires_grad_(False)
         self.limit = config.action_limit
         turns = backs = None  # buffers (not saved: the task's), so .to() moves them
-        if config.finger_symmetry:
-            if symmetry is None:
-                raise UsageError("finger_symmetry needs a task whose observation the hand's "
-                                 "rotation relabels (gait); this one has none")  # fmt: skip
+        if config.finger_symmetry and symmetry is not None:
             turns, backs = (torch.from_numpy(group) for group in symmetry_group(symmetry))
         self.turns: torch.Tensor | None
         self.backs: torch.Tensor | None
@@ -334,9 +330,10 @@ def tracking_effort(observation: torch.Tensor) -> torch.Tensor:
 
 
 def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
-    """``batch`` with the rewards training optimises: the task's, less the action penalty,
-    times the reward scale (a copy when they differ)."""
-    if config.reward_scale == 1.0 and config.action_penalty == 0.0 and not config.effort_penalty:
+    """``batch`` with the rewards training optimises: the task's, less the training-only
+    penalties (action, effort, pose), times the reward scale (a copy when they differ)."""
+    penalties = config.action_penalty or config.effort_penalty or config.pose_penalty
+    if config.reward_scale == 1.0 and not penalties:
         return batch
     batch = batch.clone()
     reward = batch.get(("next", "reward"))
@@ -347,6 +344,8 @@ def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
         reward = reward - config.effort_penalty * tracking_effort(
             batch.get(("next", "observation"))
         )
+    if config.pose_penalty:
+        reward = reward - config.pose_penalty * batch.get(("next", "pose_offset"))
     batch.set(("next", "reward"), reward * config.reward_scale)
     return batch
 

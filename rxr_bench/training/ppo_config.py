@@ -31,10 +31,13 @@ class PPOConfig:
     """No entropy bonus: the state-independent log std is learned and starts at INIT_STD."""
     critic_coeff: float = 0.5
     max_grad_norm: float = 1.0
-    init_std: float = 0.5
-    """Initial action std: half the action range, i.e. 0.075 rad of setpoint per step. It
-    barely moves in a small-budget run (0.49 after 250k steps). 0.2 gave better training
-    returns but a worse evaluation (row C)."""
+    init_std: float = 0.1
+    """Initial action std: a tenth of the action range, 0.015 rad of setpoint per step.
+    With more, a policy learns through noise that moves the grasp's setpoints far more
+    than the evaluation's noiseless execution ever does: with the start-relative
+    observation, the pose penalty and the finger symmetry (seed 0), 0.1 gave +10.93 /
+    drop 0.00 on evaluation set v3 and 0.3 +4.53 / 0.12 (docs/learning.md rows AA1, AA7);
+    without them, 0.2 evaluated worse than 0.5, the earlier default (row C)."""
     final_std: float = 0.0
     """When above 0, the action std is not learned but follows a schedule from ``init_std``
     at the first PPO step to this at the last (geometric), so the mean action is last
@@ -71,14 +74,25 @@ class PPOConfig:
     push with (HORA penalises torque the same way). Without it, policies park most setpoints
     at their joint limits, where clipping absorbs the exploration noise (10 of 15 at the
     main job's drops, docs/learning.md)."""
-    finger_symmetry: bool = False
+    pose_penalty: float = 4.5
+    """Training-only shaping: each step's reward less this times the mean squared distance
+    (rad^2) of the setpoints from the episode's start (the step's ``pose_offset``), HORA's
+    hand-pose penalty (0.3 x the sum over its 16 joints; 4.5 x the mean over 15 is 0.3 x
+    the sum) about the start grasp instead of one canonical pose: a policy that wanders
+    from the grasp it was given pays for it before the grasp fails. Evaluations score the
+    task's reward. With it, the start-relative observation and the symmetry, five seeds of
+    rxr averaged +9.83 with drop 0.03 on evaluation set v3; 1.0 gave +2.95 / 0.16 and 0
+    -12.85 / 0.44 (docs/learning.md rows AA1, AA4, Y3)."""
+    finger_symmetry: bool = True
     """The actor exactly equivariant under the hand's 5-fold rotation about the palm axis
     (``Task.finger_rotation``: fingers relabelled cyclically, an exact symmetry of the
     physics and the gait reward), by averaging its output over the five turns of the
     observation. A state another tree grew with finger 2 where the training tree used
-    finger 0 is then the same state to the policy. Off: the main job with it, seeds 0-2,
-    -8.12 / -4.49 / -14.59 with drops 0.41 / 0.31 / 0.69 and 1.3 rad per episode, against
-    -10.49 / -10.22 / -12.69, drops 0.34 / 0.22 / 0.41, 0.57 rad (docs/learning.md row Z3)."""
+    finger 0 is then the same state to the policy. Tasks whose observation the turn
+    changes otherwise (an orientation or goal quaternion: reorient, g2r) have no such
+    symmetry and train an unconstrained actor. On: without it, row AA1's configuration
+    (seed 0) fell from +10.93 / drop 0.00 to -14.60 / 0.34 (row AA2); alone, on the
+    absolute observation, it was within seed noise (row Z3)."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
     0.4 (the real hand's 0.6 rad/s) was worse (row D)."""
