@@ -420,8 +420,8 @@ def test_ppo_overrides_are_recorded_and_used(tmp_path: Path) -> None:
 
     overrides = ppo_overrides(["hidden=64,32", "init_std=0.3", "gamma=0.99"])
     assert overrides == {"hidden": (64, 32), "init_std": 0.3}  # gamma is the default
-    assert ppo_overrides(["finger_symmetry=true"]) == {"finger_symmetry": True}
-    assert ppo_overrides(["finger_symmetry=0"]) == {}
+    assert ppo_overrides(["finger_symmetry=false"]) == {"finger_symmetry": False}
+    assert ppo_overrides(["finger_symmetry=1"]) == {}  # the default
     request = RunRequest(method="fi", task="gait", object="cube", ppo=overrides)
     budget = override(get_budget("smoke"), ["train_steps=512"])
     run = Run.create(resolve_run(get_registry(), request), budget, tmp_path / "r",
