@@ -81,8 +81,10 @@ class PPOConfig:
     the sum) about the start grasp instead of one canonical pose: a policy that wanders
     from the grasp it was given pays for it before the grasp fails. Evaluations score the
     task's reward. With it, the start-relative observation and the symmetry, five seeds of
-    rxr averaged +9.83 with drop 0.03 on evaluation set v3; 1.0 gave +2.95 / 0.16 and 0
-    -12.85 / 0.44 (docs/learning.md rows AA1, AA4, Y3)."""
+    rxr averaged +9.83 with drop 0.03 on evaluation set v3; with 1.0 instead, seed 0 gave
+    +2.95 / 0.16 (docs/learning.md rows AA1, AA4; without any pose penalty or symmetry,
+    -12.85 / 0.44, row Y3). It holds policies near their grasp: the main job's three seeds
+    turn the cube 0.3 rad per evaluation episode (docs/learning.md, "gait v4")."""
     finger_symmetry: bool = True
     """The actor exactly equivariant under the hand's 5-fold rotation about the palm axis
     (``Task.finger_rotation``: fingers relabelled cyclically, an exact symmetry of the
