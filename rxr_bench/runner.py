@@ -228,11 +228,11 @@ class Run:
             raise UsageError(f"{self.directory} has no checkpoint.pt to evaluate")
         return read_checkpoint(self.checkpoint)
 
-    def require_task_version(self, task: Task, suite_too: bool = False) -> None:
-        """Refuse to run this directory's weights under another version of its task (whose
-        observation or reward they were not trained on), or, with ``suite_too``, to go on
-        training it under another suite version (another trainer)."""
-        config = self.config()
+    def require_versions(self, task: Task, config: dict[str, Any], suite_too: bool = False) -> None:
+        """Refuse to run this directory's weights (``config`` its configuration) under
+        another version of its task (whose observation or reward they were not trained on),
+        or, with ``suite_too``, to go on training it under another suite version (another
+        trainer)."""
         where = f"at the commit it records ({config.get('git_commit') or 'unknown'})"
         trained_on = config.get("components", {}).get("task", {}).get("version")
         if trained_on is not None and str(trained_on) != str(task.version):
@@ -251,7 +251,7 @@ class Run:
     def load_net(self, task, sim, state: dict[str, Any] | None = None) -> ActorCritic:
         """The actor-critic of the checkpoint ``state`` (default: the latest one)."""
         config = self.config()
-        self.require_task_version(task)
+        self.require_versions(task, config)
         state = self.load_checkpoint() if state is None else state
         batch = EpisodeBatch(task, sim, 1, "down", None)
         net = ActorCritic.for_batch(batch, ppo_config(config["ppo"]))
@@ -328,7 +328,8 @@ class Run:
         resolved = resolve_run(get_registry(), request)
         resolved.require_built()
         # before the status changes: a refused directory is left as it was
-        self.require_task_version(load_task(request.task, request.task_options), suite_too=True)
+        task = load_task(request.task, request.task_options)
+        self.require_versions(task, config, suite_too=True)
         self.set_status("running")
         try:
             summary = self._stages(resolved, budget)

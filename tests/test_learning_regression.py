@@ -23,6 +23,8 @@ any trial; the last fifth of training episodes return 3.4-11.8 more than the fir
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -49,35 +51,53 @@ def _rotation(policy, task, sim) -> tuple[np.ndarray, np.ndarray]:
     return records.rotation_z, records.dropped
 
 
-def test_a_short_run_learns_to_turn_the_cube(tmp_path) -> None:
+@dataclass
+class ShortRun:
+    """What the test judges: rotations from the ten placed grasps (rad) of the trained
+    actor, the untrained one and ``hold``, the trained actor's drops, and the training
+    returns in order (episodes that ended in each PPO iteration)."""
+
+    trained: np.ndarray
+    dropped: np.ndarray
+    untrained: np.ndarray
+    held: np.ndarray
+    returns: list[float]
+
+
+def short_run(seed: int, config: PPOConfig, checkpoint: Path) -> ShortRun:
+    """TRAIN_STEPS of PPO from the fixed grasp, then the three policies from the placed
+    grasps (also docs/measurements/regression_seeds.py, for other seeds and settings)."""
     with torch_threads(RUN_TORCH_THREADS):
-        _learns_to_turn_the_cube(tmp_path)
-
-
-def _learns_to_turn_the_cube(tmp_path) -> None:
-    torch.manual_seed(SEED)
-    sim = build_simulator(get_registry(), "mujoco", "cube", options={"nthread": 2})
-    try:
-        task = load_task("gait")
-        source = get_registry().get("reset_source", "fi").load_factory()(sim, "gait", seed=SEED)
-        batch = EpisodeBatch(task, sim, COPIES, "down", source)
-        env = RxrTorchEnv(batch, source, seed=SEED)
-        config = PPOConfig(pose_penalty=0.0)  # see the module's docstring
-        net = ActorCritic.for_batch(batch, config)  # as a run makes it
-        untrained = copy.deepcopy(net)
-        trainer = PPOTrainer(env, net, config, TRAIN_STEPS, ROLLOUT, 4, 1024, SEED,
-                             tmp_path / "checkpoint.pt")  # fmt: skip
-        trainer.train()
-        trained, dropped = _rotation(deterministic(net), task, sim)
-        before, _ = _rotation(deterministic(untrained), task, sim)
-        held, _ = _rotation(lambda o: np.zeros((len(o), sim.hand.n_joints)), task, sim)
-    finally:
-        sim.close()
-    # training's own returns rose: the last fifth of episodes against the first fifth
+        torch.manual_seed(seed)
+        sim = build_simulator(get_registry(), "mujoco", "cube", options={"nthread": 2})
+        try:
+            task = load_task("gait")
+            fi = get_registry().get("reset_source", "fi").load_factory()
+            source = fi(sim, "gait", seed=seed)
+            batch = EpisodeBatch(task, sim, COPIES, "down", source)
+            env = RxrTorchEnv(batch, source, seed=seed)
+            net = ActorCritic.for_batch(batch, config)  # as a run makes it
+            untrained = copy.deepcopy(net)
+            trainer = PPOTrainer(env, net, config, TRAIN_STEPS, ROLLOUT, 4, 1024, seed,
+                                 checkpoint)  # fmt: skip
+            trainer.train()
+            trained, dropped = _rotation(deterministic(net), task, sim)
+            before, _ = _rotation(deterministic(untrained), task, sim)
+            held, _ = _rotation(lambda o: np.zeros((len(o), sim.hand.n_joints)), task, sim)
+        finally:
+            sim.close()
     returns = [row["mean_return"] for row in trainer.curve if np.isfinite(row["mean_return"])]
-    fifth = max(1, len(returns) // 5)
-    assert np.mean(returns[-fifth:]) > np.mean(returns[:fifth]) + 2.0, returns
+    return ShortRun(trained, dropped, before, held, returns)
+
+
+def test_a_short_run_learns_to_turn_the_cube(tmp_path) -> None:
+    config = PPOConfig(pose_penalty=0.0)  # see the module's docstring
+    run = short_run(SEED, config, tmp_path / "checkpoint.pt")
+    # training's own returns rose: the last fifth of episodes against the first fifth
+    fifth = max(1, len(run.returns) // 5)
+    assert np.mean(run.returns[-fifth:]) > np.mean(run.returns[:fifth]) + 2.0, run.returns
     # the untrained actor and holding still turn the cube by creep alone; the trained one
     # turns it from most placed grasps (before any drop), by a median of at least 0.4 rad
-    assert abs(before).max() < 0.2 and abs(held).max() < 0.2, (before, held)
-    assert np.median(trained) > 0.4 and (trained > 0.3).sum() >= 7, (trained, dropped)
+    assert abs(run.untrained).max() < 0.2 and abs(run.held).max() < 0.2, (run.untrained, run.held)
+    trained = run.trained
+    assert np.median(trained) > 0.4 and (trained > 0.3).sum() >= 7, (trained, run.dropped)
