@@ -71,15 +71,17 @@ def test_the_effort_penalty_charges_the_setpoint_error_after_the_step() -> None:
 def test_the_pose_penalty_charges_the_setpoints_distance_from_the_episodes_start() -> None:
     """Real MuJoCo: each step's TensorDict carries ``pose_offset``, the mean squared
     distance of the setpoints from the episode's start (zero at a reset, growing as a
-    constant action moves them), and training's reward is the task's less
-    ``pose_penalty`` times it; the task's own reward is left as it was."""
+    constant action moves them), and ``pose_common``, the same of the fingers' average
+    offset; training's reward is the task's less ``pose_penalty`` times the one
+    ``pose_common`` chooses; the task's own reward is left as it was."""
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     try:
-        env = RxrTorchEnv(EpisodeBatch(task, sim, 2), None, seed=0)
+        env = RxrTorchEnv(EpisodeBatch(task, sim, 3), None, seed=0)
         first = env.reset()
         start = env.batch.readout.target.copy()
-        action = torch.zeros(2, 15)
-        action[0, :3] = 0.5  # copy 0 moves three setpoints; copy 1 holds still
+        action = torch.zeros(3, 15)
+        action[0, :3] = 0.5  # copy 0 moves finger 0's three setpoints; copy 1 holds still
+        action[2, 0::3] = 0.5  # copy 2 turns every finger's roll joint together
         steps = [env.step(first.set("action", action))]
         steps.append(env.step(steps[0]["next"].set("action", action)))
         target = env.batch.readout.target
@@ -90,12 +92,23 @@ def test_the_pose_penalty_charges_the_setpoints_distance_from_the_episodes_start
     assert 0 < offsets[0] < offsets[1]
     assert offsets[1] == pytest.approx(((target[0] - start[0]) ** 2).mean(), rel=1e-5)
     assert float(steps[1]["next", "pose_offset"][1]) == 0.0
-    batch = torch.stack([step.select("action", ("next", "reward"), ("next", "pose_offset"))
-                         for step in steps], dim=1)  # fmt: skip
+    offset, common = (
+        steps[1]["next", key][:, 0].double() for key in ("pose_offset", "pose_common")
+    )
+    finger_mean = (target - start).reshape(3, 5, 3).mean(1)
+    assert common.numpy() == pytest.approx((finger_mean**2).mean(-1), rel=1e-5)
+    # One finger alone: a fifth of its joints' offset; all fingers alike: all of it.
+    assert float(common[0]) == pytest.approx(float(offset[0]) / 5, rel=1e-5)
+    assert float(common[2]) == pytest.approx(float(offset[2]), rel=0.05)
+    keys = ("action", ("next", "reward"), ("next", "pose_offset"), ("next", "pose_common"))
+    batch = torch.stack([step.select(*keys) for step in steps], dim=1)
     shaped = scaled_rewards(batch, PPOConfig(pose_penalty=4.5)).get(("next", "reward"))
     reward = batch.get(("next", "reward"))
     assert torch.allclose(shaped, reward - 4.5 * batch.get(("next", "pose_offset")))
     assert float((reward - shaped)[0].min()) > 0 and torch.equal(shaped[1], reward[1])
+    common_shaped = scaled_rewards(batch, PPOConfig(pose_penalty=4.5, pose_common=True))
+    expected = reward - 4.5 * batch.get(("next", "pose_common"))
+    assert torch.allclose(common_shaped.get(("next", "reward")), expected)
 
 
 def test_the_adaptive_learning_rate_follows_the_kl(tmp_path) -> None:

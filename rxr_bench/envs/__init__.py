@@ -24,6 +24,7 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
 from rxr_bench.build import build_simulator, parse_options
+from rxr_bench.envs.pose import common_pose_offset, pose_offset
 from rxr_bench.envs.transfer import TransferCurriculum
 from rxr_bench.errors import PolicyError, UsageError
 from rxr_bench.numeric import finite
@@ -268,7 +269,10 @@ class EpisodeBatch(EpisodeBatchBase):
             "diverged": result.diverged,
             "terminated": terminated,
             "truncated": truncated,
-            "pose_offset": ((readout.target - self.episodes.start_setpoint) ** 2).mean(-1),
+            "pose_offset": pose_offset(readout.target, self.episodes.start_setpoint),
+            "pose_common": common_pose_offset(
+                readout.target, self.episodes.start_setpoint, self.sim.hand.n_fingers
+            ),
         }
         return outcome.reward, info
 

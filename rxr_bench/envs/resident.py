@@ -34,6 +34,7 @@ from tensordict import TensorDict, TensorDictBase
 
 from rxr_bench.envs import EpisodeBatchBase
 from rxr_bench.envs.device_readout import DeviceReadout, canonical_quat, twist_about_z
+from rxr_bench.envs.pose import common_pose_offset, pose_offset
 from rxr_bench.envs.torch_env import INFO_KEYS, RxrTorchEnv
 from rxr_bench.errors import PolicyError, UsageError
 from rxr_bench.grasp import DROP_MARGIN
@@ -221,7 +222,10 @@ class ResidentEpisodeBatch(EpisodeBatchBase):
             "terminated": dropped,
             "truncated": truncated,
             "diverged": bad,
-            "pose_offset": ((readout.target - episodes.start_setpoint) ** 2).mean(-1),
+            "pose_offset": pose_offset(readout.target, episodes.start_setpoint),
+            "pose_common": common_pose_offset(
+                readout.target, episodes.start_setpoint, self.sim.hand.n_fingers
+            ),
         }
         return reward, info
 

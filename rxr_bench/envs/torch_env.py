@@ -21,10 +21,10 @@ from torchrl.envs import EnvBase
 from rxr_bench.envs import EpisodeBatch
 from rxr_bench.resets import ResetSource
 
-INFO_KEYS = ("rotation_z", "success", "dropped", "pose_offset")
-"""Per-step outcomes every step's TensorDict carries: ``pose_offset`` is the mean squared
-distance (rad^2) of the setpoints from the episode's start, the pose penalty's measure
-(``PPOConfig.pose_penalty``)."""
+INFO_KEYS = ("rotation_z", "success", "dropped", "pose_offset", "pose_common")
+"""Per-step outcomes every step's TensorDict carries: ``pose_offset`` and ``pose_common`` are
+the pose penalty's two measures of how far the setpoints are from the episode's start
+(:mod:`rxr_bench.envs.pose`, ``PPOConfig.pose_penalty`` and ``pose_common``)."""
 
 
 class RxrTorchEnv(EnvBase):

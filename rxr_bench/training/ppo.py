@@ -345,7 +345,8 @@ def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
             batch.get(("next", "observation"))
         )
     if config.pose_penalty:
-        reward = reward - config.pose_penalty * batch.get(("next", "pose_offset"))
+        measure = "pose_common" if config.pose_common else "pose_offset"
+        reward = reward - config.pose_penalty * batch.get(("next", measure))
     batch.set(("next", "reward"), reward * config.reward_scale)
     return batch
 

@@ -85,6 +85,13 @@ class PPOConfig:
     +2.95 / 0.16 (docs/learning.md rows AA1, AA4; without any pose penalty or symmetry,
     -12.85 / 0.44, row Y3). It holds policies near their grasp: the main job's three seeds
     turn the cube 0.3 rad per evaluation episode (docs/learning.md, "gait v4")."""
+    pose_common: bool = False
+    """The pose penalty measures the fingers' common motion instead of every joint's: the
+    mean squared offset from the start of the five fingers' average setpoints, joint by
+    joint (the step's ``pose_common``, :mod:`rxr_bench.envs.pose`). Turning the object in
+    the grasp moves all fingers together and pays it; moving one finger to a new contact
+    while the others hold (a gait's re-grasp) mostly does not, so a policy that wants the
+    rotation back without the penalty must re-grasp, not just twist."""
     finger_symmetry: bool = True
     """The actor exactly equivariant under the hand's 5-fold rotation about the palm axis
     (``Task.finger_rotation``: fingers relabelled cyclically, an exact symmetry of the
