@@ -14,6 +14,7 @@ from rxr_bench.training.ppo import (
     GaussianActor,
     PPOConfig,
     PPOTrainer,
+    rotation_rate,
     scaled_rewards,
 )
 
@@ -230,3 +231,27 @@ def test_the_symmetric_actor_is_equivariant_and_the_plain_one_is_not() -> None:
     assert np.allclose(std, std[np.asarray(action)])  # one std per joint and its images
     plain = GaussianActor(35, 15, PPOConfig(finger_symmetry=True))  # a task without one
     assert plain.turns is None and plain.backs is None
+
+
+def test_the_rotation_gain_pays_each_steps_clipped_turn_except_a_drops() -> None:
+    """``rotation_gain`` adds gain x the step's rotation rate about +z (the change of the
+    episode's accumulated rotation over the step, per second, clipped to 0.6 rad/s), and
+    nothing on the step that drops the object."""
+    before = torch.tensor([[0.0, 0.01, 0.5]]).unsqueeze(-1)
+    after = torch.tensor([[0.01, 0.5, 0.4]]).unsqueeze(-1)
+    dropped = torch.tensor([[0.0, 0.0, 1.0]]).unsqueeze(-1)
+    batch = TensorDict(
+        {
+            "rotation_z": before,
+            "next": TensorDict(
+                {"reward": torch.ones(1, 3, 1), "rotation_z": after, "dropped": dropped},
+                batch_size=[1, 3],
+            ),
+        },
+        batch_size=[1, 3],
+    )
+    assert torch.allclose(rotation_rate(batch)[0, :, 0], torch.tensor([0.1, 0.6, 0.0]))
+    config = PPOConfig(pose_penalty=0.0, rotation_gain=2.0)
+    shaped = scaled_rewards(batch, config).get(("next", "reward"))
+    assert torch.allclose(shaped[0, :, 0], torch.tensor([1.2, 2.2, 1.0]))
+    assert scaled_rewards(batch, PPOConfig(pose_penalty=0.0)) is batch

@@ -332,7 +332,9 @@ def tracking_effort(observation: torch.Tensor) -> torch.Tensor:
 def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
     """``batch`` with the rewards training optimises: the task's, less the training-only
     penalties (action, effort, pose), times the reward scale (a copy when they differ)."""
-    penalties = config.action_penalty or config.effort_penalty or config.pose_penalty
+    penalties = (
+        config.action_penalty or config.effort_penalty or config.pose_penalty
+    ) or config.rotation_gain
     if config.reward_scale == 1.0 and not penalties:
         return batch
     batch = batch.clone()
@@ -347,8 +349,23 @@ def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
     if config.pose_penalty:
         measure = "pose_common" if config.pose_common else "pose_offset"
         reward = reward - config.pose_penalty * batch.get(("next", measure))
+    if config.rotation_gain:
+        reward = reward + config.rotation_gain * rotation_rate(batch)
     batch.set(("next", "reward"), reward * config.reward_scale)
     return batch
+
+
+ROTATION_RATE_CLIP = 0.6
+"""rad/s: the fastest turn ``PPOConfig.rotation_gain`` pays for (the gait reward's clip)."""
+
+
+def rotation_rate(batch: TensorDictBase) -> torch.Tensor:
+    """Each step's rotation rate about +z (rad/s), from the episodes' accumulated rotation
+    before and after it, clipped to +-ROTATION_RATE_CLIP; 0 on a step that drops the object
+    (its last turn is the fall's)."""
+    turn = batch.get(("next", "rotation_z")) - batch.get("rotation_z")
+    rate = (turn / HAND.control_dt).clamp(-ROTATION_RATE_CLIP, ROTATION_RATE_CLIP)
+    return torch.where(batch.get(("next", "dropped")) > 0, torch.zeros_like(rate), rate)
 
 
 def value_targets(batch: TensorDictBase, net: ActorCritic, config: PPOConfig) -> TensorDictBase:

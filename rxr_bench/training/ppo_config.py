@@ -85,6 +85,11 @@ class PPOConfig:
     +2.95 / 0.16 (docs/learning.md rows AA1, AA4; without any pose penalty or symmetry,
     -12.85 / 0.44, row Y3). It holds policies near their grasp: the main job's three seeds
     turn the cube 0.3 rad per evaluation episode (docs/learning.md, "gait v4")."""
+    rotation_gain: float = 0.0
+    """Training-only shaping: each step's reward plus this times the step's rotation rate
+    about +z, clipped to 0.6 rad/s (the gait reward's own term, so 2 weighs rotation three
+    times as much in training; ``rxr_bench.training.ppo.rotation_rate``). Evaluations score
+    the task's reward."""
     pose_common: bool = False
     """The pose penalty measures the fingers' common motion instead of every joint's: the
     mean squared offset from the start of the five fingers' average setpoints, joint by
