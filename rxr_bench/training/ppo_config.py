@@ -89,14 +89,18 @@ class PPOConfig:
     """Training-only shaping: each step's reward plus this times the step's rotation rate
     about +z, clipped to 0.6 rad/s (the gait reward's own term, so 2 weighs rotation three
     times as much in training; ``rxr_bench.training.ppo.rotation_rate``). Evaluations score
-    the task's reward."""
+    the task's reward. Off: gain 2 on rxr_ipt and 4 on rxr (seed 0) turned the cube 1.5
+    times as much and dropped 0.28 and 0.22 of the evaluation states against 0.19 and 0.03
+    (docs/learning.md, rows AB2, AB3)."""
     pose_common: bool = False
     """The pose penalty measures the fingers' common motion instead of every joint's: the
     mean squared offset from the start of the five fingers' average setpoints, joint by
     joint (the step's ``pose_common``, :mod:`rxr_bench.envs.pose`). Turning the object in
     the grasp moves all fingers together and pays it; moving one finger to a new contact
     while the others hold (a gait's re-grasp) mostly does not, so a policy that wants the
-    rotation back without the penalty must re-grasp, not just twist."""
+    rotation back without the penalty must re-grasp, not just twist. Off: on rxr_ipt
+    (seed 0) it returned -7.87 / drop 0.31 against -2.24 / 0.19 and turned 0.38 rad per
+    episode against 0.30 (docs/learning.md, rows AB1, AB4)."""
     finger_symmetry: bool = True
     """The actor exactly equivariant under the hand's 5-fold rotation about the palm axis
     (``Task.finger_rotation``: fingers relabelled cyclically, an exact symmetry of the
