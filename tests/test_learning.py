@@ -237,8 +237,8 @@ def test_the_ipt_beta_option_scales_the_labels(shared_cache: Path) -> None:
     try:
         context = PretrainContext(sim, task, "gait", None, None, PPOConfig(),
                                   get_budget("smoke"), seed=0)  # fmt: skip
-        obs2, labels2, _ = demonstrations(context, 2.0)
-        obs1, labels1, _ = demonstrations(context, 1.0)
+        obs2, labels2, _, _ = demonstrations(context, 2.0)
+        obs1, labels1, _, _ = demonstrations(context, 1.0)
     finally:
         sim.close()
     assert np.array_equal(obs1, obs2)
@@ -249,6 +249,40 @@ def test_the_ipt_beta_option_scales_the_labels(shared_cache: Path) -> None:
     unclipped = np.abs(labels2) < 1.0
     assert unclipped.any()
     assert np.allclose(labels1[unclipped], labels2[unclipped] / 2, atol=1e-6)
+
+
+def test_the_ipt_window_observes_each_state_from_its_ancestors_on_the_path(
+    shared_cache: Path,
+) -> None:
+    """``window`` W: each demonstrated state is also observed as an episode started at each
+    of its W - 1 nearest ancestors would see it (setpoint inputs: its setpoints less the
+    ancestor's), with its one label; held-out states keep all their pairs out of training."""
+    from rxr_bench_plugins.pretraining.ipt import ImitationPretraining, _split, demonstrations
+
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    try:
+        context = PretrainContext(sim, task, "gait", None, None, PPOConfig(),
+                                  get_budget("smoke"), seed=0)  # fmt: skip
+        obs1, labels1, states1, _ = demonstrations(context, 2.0, 1)
+        obs3, labels3, states3, _ = demonstrations(context, 2.0, 3)
+    finally:
+        sim.close()
+    assert np.array_equal(states1, np.arange(len(obs1)))
+    assert len(obs1) < len(obs3) <= 3 * len(obs1)
+    assert np.array_equal(obs3[: len(obs1)], obs1)  # the window's first start: the state itself
+    later = obs3[len(obs1) :]
+    assert np.abs(later[:, 15:30]).max() > 0  # setpoints offset from an earlier start
+    for state in np.unique(states3):
+        pairs = np.flatnonzero(states3 == state)
+        assert (labels3[pairs] == labels1[state]).all()
+        # the joints' own tracking error is the state's, whatever the start
+        tracking = obs3[pairs, :15] - obs3[pairs, 15:30]
+        assert np.allclose(tracking, tracking[0], atol=1e-5)
+    held, train = _split(len(obs3), 0, states3)
+    assert len(held) + len(train) == len(obs3)
+    assert not set(states3[held]) & set(states3[train])
+    with pytest.raises(UsageError, match="window"):
+        ImitationPretraining(context, window=0)
 
 
 def test_collected_actions_are_the_losss_gaussian(tmp_path: Path) -> None:

@@ -16,7 +16,16 @@ def register_pretraining(register: Callable[[PretrainingSpec], None]) -> None:
             description="Imitation pre-training: BC on tree paths, then critic pre-training",
             factory="rxr_bench_plugins.pretraining.ipt:ImitationPretraining",
             version="3",
-            options=(Option("beta", float, 2.0, "action label scale (paper: 2)"),),
+            options=(
+                Option("beta", float, 2.0, "action label scale (paper: 2)"),
+                Option(
+                    "window",
+                    int,
+                    1,
+                    "path nodes each state is observed from as an episode's start: itself "
+                    "and its window - 1 nearest ancestors (start-relative tasks)",
+                ),
+            ),
             needs_tree=True,
         )
     )

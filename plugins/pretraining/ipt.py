@@ -46,8 +46,10 @@ from typing import Any
 import numpy as np
 import torch
 
+from rxr_bench.errors import UsageError
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
+from rxr_bench.simulator import Readout
 from rxr_bench.task import ACTION_SCALE
 from rxr_bench.training.ppo import (
     LEARNING_THREADS,
@@ -72,10 +74,12 @@ CRITIC_LEARNING_RATE = 1e-3
 
 
 def demonstrations(
-    context: PretrainContext, beta: float = BETA
-) -> tuple[np.ndarray, np.ndarray, dict[str, Any]]:
-    """(observations, labels) from the task's tree paths, and where the trees came from: the
-    budget's ``tree_count`` trees (seeds 0, 1, ...), as the ``rxr_tree`` source grows them."""
+    context: PretrainContext, beta: float = BETA, window: int = 1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+    """(observations, labels, states) from the task's tree paths, and where the trees came
+    from: the budget's ``tree_count`` trees (seeds 0, 1, ...), as the ``rxr_tree`` source
+    grows them. ``states`` numbers the demonstrated state of each pair (a state observed
+    from several starts, ``window`` > 1, is several pairs of one state)."""
     budget = context.budget
     params = TreeParams(
         space=space_for_task(context.task_name), kmax=budget.kmax, batch=budget.tree_batch
@@ -84,7 +88,7 @@ def demonstrations(
         context.sim, params, context.task_name, budget.tree_nodes, budget.reset_nodes,
         budget.tree_count, progress=context.progress,
     )  # fmt: skip
-    pairs = [_labelled(context, grown.result.tree, grown.paths, beta) for grown in trees]
+    pairs = [_labelled(context, g.result.tree, g.paths, beta, window) for g in trees]
     sources = [
         {
             "tree_key": g.result.key,
@@ -94,16 +98,20 @@ def demonstrations(
         for g in trees
     ]
     source = sources[0] if len(trees) == 1 else {"trees": sources}
+    offsets = np.cumsum([0] + [int(states.max()) + 1 for _, _, states in pairs[:-1]])
     return (
-        np.concatenate([observations for observations, _ in pairs]),
-        np.concatenate([labels for _, labels in pairs]),
+        np.concatenate([observations for observations, _, _ in pairs]),
+        np.concatenate([labels for _, labels, _ in pairs]),
+        np.concatenate(
+            [states + offset for (_, _, states), offset in zip(pairs, offsets, strict=True)]
+        ),
         source,
     )
 
 
 def _labelled(
-    context: PretrainContext, tree: Tree, paths: PathSet, beta: float
-) -> tuple[np.ndarray, np.ndarray]:
+    context: PretrainContext, tree: Tree, paths: PathSet, beta: float, window: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     # One demonstration per state: paths share their ancestors, and a state's label is its
     # successor on the first path through it (paths come in the task's order).
     successor: dict[int, tuple[int, int]] = {}
@@ -122,12 +130,29 @@ def _labelled(
         goal = np.repeat(tree.quat[:1], len(first_idx), axis=0)
     # Each state observed as an episode started there would see it (a start-relative task's
     # joint inputs relative to the state's own setpoints): training's episodes start on
-    # these path nodes.
-    observations = context.task.policy_observation(readout, goal, readout.target)
-    observations = observations.astype(np.float32)
+    # these path nodes. With a window, also as episodes started at each of its window - 1
+    # nearest ancestors would see it on reaching it along the path.
     delta = tree.q[second_idx] - tree.q[first_idx]
     labels = np.clip(beta * delta / ACTION_SCALE, -1.0, 1.0).astype(np.float32)
-    return observations, labels
+    states = np.arange(len(first_idx))
+    start = first_idx.copy()
+    observations, pair_labels, pair_states = [], [], []
+    for step in range(window):
+        have = start >= 0
+        sub = slice(None) if have.all() else have
+        part = Readout(
+            **{name: getattr(readout, name)[sub] for name in Readout.__dataclass_fields__}
+        )
+        setpoints = readout.target if step == 0 else tree.target[start[sub]]
+        observations.append(context.task.policy_observation(part, goal[sub], setpoints))
+        pair_labels.append(labels[sub])
+        pair_states.append(states[sub])
+        start = np.where(have, tree.parent[np.maximum(start, 0)], -1)
+    return (
+        np.concatenate(observations).astype(np.float32),
+        np.concatenate(pair_labels),
+        np.concatenate(pair_states),
+    )
 
 
 def squared_error(
@@ -172,6 +197,25 @@ HELD_OUT = 5
 """One demonstration in HELD_OUT is held out to choose the cloning epoch."""
 
 
+def _split(pairs: int, seed: int, states: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(held-out, training) pair indices: every HELD_OUT-th state in a seeded order, with all
+    of its pairs; each set in that order (the training set's order is the one cloning
+    shuffles from)."""
+    keys = np.arange(pairs) if states is None else states
+    names = np.unique(keys)
+    order = names[np.random.default_rng(seed).permutation(len(names))]
+    held_names = order[: max(1, len(order) // HELD_OUT)]
+    if states is None:  # one pair per state: the order itself
+        held, rest = held_names, order[len(held_names) :]
+    else:
+        rank = np.empty(int(names.max()) + 1, dtype=int)
+        rank[order] = np.arange(len(order))
+        by_rank = np.argsort(rank[keys], kind="stable")
+        is_held = np.isin(keys[by_rank], held_names)
+        held, rest = by_rank[is_held], by_rank[~is_held]
+    return held, (rest if len(rest) else held)
+
+
 def clone(
     actor: GaussianActor,
     observations: np.ndarray,
@@ -179,13 +223,13 @@ def clone(
     *,
     epochs: int,
     seed: int,
+    states: np.ndarray | None = None,
 ) -> dict[str, float]:
     """Behaviour cloning with early stopping: fit the actor's mean action to the labels of
-    all but every HELD_OUT-th demonstration (in a seeded order), keep the weights of the
-    epoch with the lowest held-out MSE (0: the actor as given). Returns the figures."""
-    order = np.random.default_rng(seed).permutation(len(observations))
-    held = order[: max(1, len(order) // HELD_OUT)]
-    train = order[len(held) :] if len(order) > len(held) else held
+    all but every HELD_OUT-th demonstrated state (in a seeded order; ``states`` numbers the
+    state of each pair, default one state per pair), keep the weights of the epoch with the
+    lowest held-out MSE (0: the actor as given). Returns the figures."""
+    held, train = _split(len(observations), seed, states)
     device = actor.log_std.device  # the trainer's (a resident environment's device)
     obs, target = torch.from_numpy(observations).to(device), torch.from_numpy(labels).to(device)
     actor.update_norm(obs[train])
@@ -228,16 +272,26 @@ def label_spread(observations: np.ndarray, labels: np.ndarray) -> float:
 
 
 class ImitationPretraining(Pretrainer):
-    def __init__(self, context: PretrainContext, beta: float = BETA) -> None:
+    def __init__(self, context: PretrainContext, beta: float = BETA, window: int = 1) -> None:
+        if window < 1:
+            raise UsageError(f"ipt window must be at least 1 (path nodes), got {window}")
+        if window > 1 and not context.task.start_relative:
+            raise UsageError(
+                f"ipt window {window} needs a task observed relative to the episode's start; "
+                f"task '{context.task_name}' is not (use window=1)"
+            )
         self.beta = beta
+        self.window = int(window)
 
     def run(self, context: PretrainContext) -> dict[str, Any]:
-        observations, labels, source = demonstrations(context, self.beta)
+        observations, labels, states, source = demonstrations(context, self.beta, self.window)
         cloning = clone(context.net.actor, observations, labels,
-                        epochs=context.budget.bc_epochs, seed=context.seed)  # fmt: skip
+                        epochs=context.budget.bc_epochs, seed=context.seed,
+                        states=states)  # fmt: skip
         critic = self._pretrain_critic(context)
         return {
             "pairs": len(observations),
+            "states": len(np.unique(states)),
             "distinct_observations": len({o.tobytes() for o in observations}),
             **cloning,
             "bc_mse_floor": label_spread(observations, labels),

@@ -1,0 +1,54 @@
+"""How well behaviour cloning predicts IPT's labels: for each window W, the demonstrations of
+the main job's tree (budget ``small``, gait, cube, MuJoCo; from the shared tree cache or grown
+once) with each path state observed from itself and its W - 1 nearest ancestors as an
+episode's start (``ipt`` option ``window``), cloned as ``ipt`` clones them (the run's actor,
+``bc_epochs`` epochs, early stopping on held-out states). Prints the pairs, the labels'
+variance and the held-out MSE before and after cloning: their ratio is how much of the
+labels' variance cloning predicts on states it did not see.
+
+python docs/measurements/ipt_cloning.py W [W ...]   (docs/learning.md "IPT's labels": 1 8)
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from rxr_bench.budgets import get_budget
+from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.pretraining import PretrainContext
+from rxr_bench.training.ppo import ActorCritic
+from rxr_bench.training.ppo_config import PPOConfig
+from rxr_bench_plugins.pretraining.ipt import clone, demonstrations
+
+
+def main(windows: list[int]) -> None:
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
+    config, budget = PPOConfig(), get_budget("small")
+    try:
+        for window in windows:
+            context = PretrainContext(sim, task, "gait", None, None, config, budget, seed=0)
+            observations, labels, states, _ = demonstrations(context, 2.0, window)
+            actor = ActorCritic.for_batch(EpisodeBatch(task, sim, 1), config).actor
+            start = time.perf_counter()
+            grouped = states if window > 1 else None  # window 1: exactly as a run splits
+            result = clone(actor, observations, labels, epochs=budget.bc_epochs, seed=0,
+                           states=grouped)  # fmt: skip
+            variance = float(((labels - labels.mean(0)) ** 2).mean())
+            print(
+                f"window {window}: {len(observations)} pairs of {len(np.unique(states))} "
+                f"states, label variance {variance:.4f}, held-out MSE "
+                f"{result['bc_heldout_before']:.4f} -> {result['bc_heldout_after']:.4f} "
+                f"(epoch {result['bc_epoch_kept']} kept), training MSE "
+                f"{result['bc_mse_before']:.4f} -> {result['bc_mse_after']:.4f}, "
+                f"{time.perf_counter() - start:.0f} s",
+                flush=True,
+            )
+    finally:
+        sim.close()
+
+
+if __name__ == "__main__":
+    main([int(w) for w in sys.argv[1:]] or [1])
