@@ -329,9 +329,12 @@ def tracking_effort(observation: torch.Tensor) -> torch.Tensor:
     return (error**2).mean(-1, keepdim=True)
 
 
-def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
+def scaled_rewards(
+    batch: TensorDictBase, config: PPOConfig, progress: float = 0.0
+) -> TensorDictBase:
     """``batch`` with the rewards training optimises: the task's, less the training-only
-    penalties (action, effort, pose), times the reward scale (a copy when they differ)."""
+    penalties (action, effort, pose), times the reward scale (a copy when they differ).
+    ``progress`` is the fraction of training done (the pose penalty's decay)."""
     penalties = (
         config.action_penalty or config.effort_penalty or config.pose_penalty
     ) or config.rotation_gain
@@ -348,7 +351,8 @@ def scaled_rewards(batch: TensorDictBase, config: PPOConfig) -> TensorDictBase:
         )
     if config.pose_penalty:
         measure = "pose_common" if config.pose_common else "pose_offset"
-        reward = reward - config.pose_penalty * batch.get(("next", measure))
+        weight = config.pose_penalty * (1.0 - config.pose_decay * progress)
+        reward = reward - weight * batch.get(("next", measure))
     if config.rotation_gain:
         reward = reward + config.rotation_gain * rotation_rate(batch)
     batch.set(("next", "reward"), reward * config.reward_scale)
@@ -570,7 +574,8 @@ class PPOTrainer:
             self._update(batch, buffer)
 
     def _update(self, batch: TensorDictBase, buffer: ReplayBuffer) -> None:
-        batch = scaled_rewards(batch, self.config)
+        progress = min(1.0, self.steps / max(1, self.total_steps))
+        batch = scaled_rewards(batch, self.config, progress)
         with torch.no_grad():
             self.loss.value_estimator(batch)  # advantages once per batch, as in CleanRL
         buffer.empty()

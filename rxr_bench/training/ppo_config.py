@@ -85,6 +85,11 @@ class PPOConfig:
     +2.95 / 0.16 (docs/learning.md rows AA1, AA4; without any pose penalty or symmetry,
     -12.85 / 0.44, row Y3). It holds policies near their grasp: the main job's three seeds
     turn the cube 0.3 rad per evaluation episode (docs/learning.md, "gait v4")."""
+    pose_decay: float = 0.0
+    """The pose penalty falls linearly over training by this fraction of itself: its weight
+    is ``pose_penalty x (1 - pose_decay x progress)``, progress the fraction of the run's
+    steps done (1: from ``pose_penalty`` at the first step to 0 at the last), so a policy
+    that has learned to keep its grasp may then leave it to re-grasp. 0: constant."""
     rotation_gain: float = 0.0
     """Training-only shaping: each step's reward plus this times the step's rotation rate
     about +z, clipped to 0.6 rad/s (the gait reward's own term, so 2 weighs rotation three
@@ -118,7 +123,7 @@ class PPOConfig:
 
 POSITIVE = {"learning_rate", "gamma", "lmbda", "init_std", "obs_clip", "reward_scale",
             "action_limit", "actor_output_gain", "clip_epsilon", "max_grad_norm"}  # fmt: skip
-FRACTIONS = {"gamma", "lmbda", "action_limit"}
+FRACTIONS = {"gamma", "lmbda", "action_limit", "pose_decay"}
 
 
 def _in_range(key: str, value: float) -> bool:
