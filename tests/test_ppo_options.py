@@ -255,3 +255,24 @@ def test_the_rotation_gain_pays_each_steps_clipped_turn_except_a_drops() -> None
     shaped = scaled_rewards(batch, config).get(("next", "reward"))
     assert torch.allclose(shaped[0, :, 0], torch.tensor([1.2, 2.2, 1.0]))
     assert scaled_rewards(batch, PPOConfig(pose_penalty=0.0)) is batch
+
+
+def test_the_pose_decay_lowers_the_pose_penalty_with_trainings_progress() -> None:
+    """``pose_decay`` d: the pose penalty's weight is ``pose_penalty x (1 - d x progress)``;
+    without it the weight is the same at every point of training."""
+    offset = torch.full((1, 2, 1), 0.1)
+    batch = TensorDict(
+        {"next": TensorDict({"reward": torch.ones(1, 2, 1), "pose_offset": offset},
+                            batch_size=[1, 2])},
+        batch_size=[1, 2],
+    )  # fmt: skip
+
+    def shaped(config: PPOConfig, progress: float) -> float:
+        return float(scaled_rewards(batch, config, progress).get(("next", "reward"))[0, 0])
+
+    decaying = PPOConfig(pose_penalty=4.0, pose_decay=1.0)
+    assert shaped(decaying, 0.0) == pytest.approx(1.0 - 0.4)
+    assert shaped(decaying, 0.5) == pytest.approx(1.0 - 0.2)
+    assert shaped(decaying, 1.0) == pytest.approx(1.0)
+    constant = PPOConfig(pose_penalty=4.0)
+    assert shaped(constant, 1.0) == shaped(constant, 0.0) == pytest.approx(0.6)
