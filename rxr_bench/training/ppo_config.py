@@ -89,7 +89,10 @@ class PPOConfig:
     """The pose penalty falls linearly over training by this fraction of itself: its weight
     is ``pose_penalty x (1 - pose_decay x progress)``, progress the fraction of the run's
     steps done (1: from ``pose_penalty`` at the first step to 0 at the last), so a policy
-    that has learned to keep its grasp may then leave it to re-grasp. 0: constant."""
+    that has learned to keep its grasp may then leave it to re-grasp. 0: constant. Off:
+    at 1 (seed 0), rxr_ipt turned the cube at 0.099 rad/s from the start grasp (0.011 at
+    0) but dropped 0.44 of the evaluation states and returned -18.34 (-2.24 at 0); rxr
+    stayed near holding still (docs/learning.md, rows AB5, AB6)."""
     rotation_gain: float = 0.0
     """Training-only shaping: each step's reward plus this times the step's rotation rate
     about +z, clipped to 0.6 rad/s (the gait reward's own term, so 2 weighs rotation three
