@@ -49,7 +49,6 @@ import torch
 from rxr_bench.errors import UsageError
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
-from rxr_bench.simulator import Readout
 from rxr_bench.task import ACTION_SCALE
 from rxr_bench.training.ppo import (
     LEARNING_THREADS,
@@ -137,16 +136,13 @@ def _labelled(
     states = np.arange(len(first_idx))
     start = first_idx.copy()
     observations, pair_labels, pair_states = [], [], []
-    for step in range(window):
+    for _ in range(window):
         have = start >= 0
-        sub = slice(None) if have.all() else have
-        part = Readout(
-            **{name: getattr(readout, name)[sub] for name in Readout.__dataclass_fields__}
+        observations.append(
+            context.task.policy_observation(readout[have], goal[have], tree.target[start[have]])
         )
-        setpoints = readout.target if step == 0 else tree.target[start[sub]]
-        observations.append(context.task.policy_observation(part, goal[sub], setpoints))
-        pair_labels.append(labels[sub])
-        pair_states.append(states[sub])
+        pair_labels.append(labels[have])
+        pair_states.append(states[have])
         start = np.where(have, tree.parent[np.maximum(start, 0)], -1)
     return (
         np.concatenate(observations).astype(np.float32),
@@ -205,14 +201,11 @@ def _split(pairs: int, seed: int, states: np.ndarray | None) -> tuple[np.ndarray
     names = np.unique(keys)
     order = names[np.random.default_rng(seed).permutation(len(names))]
     held_names = order[: max(1, len(order) // HELD_OUT)]
-    if states is None:  # one pair per state: the order itself
-        held, rest = held_names, order[len(held_names) :]
-    else:
-        rank = np.empty(int(names.max()) + 1, dtype=int)
-        rank[order] = np.arange(len(order))
-        by_rank = np.argsort(rank[keys], kind="stable")
-        is_held = np.isin(keys[by_rank], held_names)
-        held, rest = by_rank[is_held], by_rank[~is_held]
+    rank = np.empty(int(names.max()) + 1, dtype=int)
+    rank[order] = np.arange(len(order))
+    by_rank = np.argsort(rank[keys], kind="stable")  # one pair per state: the order itself
+    is_held = np.isin(keys[by_rank], held_names)
+    held, rest = by_rank[is_held], by_rank[~is_held]
     return held, (rest if len(rest) else held)
 
 

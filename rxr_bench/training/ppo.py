@@ -335,10 +335,9 @@ def scaled_rewards(
     """``batch`` with the rewards training optimises: the task's, less the training-only
     penalties (action, effort, pose), times the reward scale (a copy when they differ).
     ``progress`` is the fraction of training done (the pose penalty's decay)."""
-    penalties = (
-        config.action_penalty or config.effort_penalty or config.pose_penalty
-    ) or config.rotation_gain
-    if config.reward_scale == 1.0 and not penalties:
+    shaped = (config.action_penalty, config.effort_penalty, config.pose_penalty,
+              config.rotation_gain)  # fmt: skip
+    if config.reward_scale == 1.0 and not any(shaped):
         return batch
     batch = batch.clone()
     reward = batch.get(("next", "reward"))
