@@ -15,6 +15,7 @@ import sys
 import time
 
 import numpy as np
+import torch
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import EpisodeBatch, build_parts
@@ -31,11 +32,11 @@ def main(windows: list[int]) -> None:
         for window in windows:
             context = PretrainContext(sim, task, "gait", None, None, config, budget, seed=0)
             observations, labels, states, _ = demonstrations(context, 2.0, window)
+            torch.manual_seed(0)  # as a run seeds torch before making its networks
             actor = ActorCritic.for_batch(EpisodeBatch(task, sim, 1), config).actor
             start = time.perf_counter()
-            grouped = states if window > 1 else None  # window 1: exactly as a run splits
             result = clone(actor, observations, labels, epochs=budget.bc_epochs, seed=0,
-                           states=grouped)  # fmt: skip
+                           states=states)  # fmt: skip
             variance = float(((labels - labels.mean(0)) ** 2).mean())
             print(
                 f"window {window}: {len(observations)} pairs of {len(np.unique(states))} "
