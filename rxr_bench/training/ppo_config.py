@@ -90,9 +90,11 @@ class PPOConfig:
     is ``pose_penalty x (1 - pose_decay x progress)``, progress the fraction of the run's
     steps done (1: from ``pose_penalty`` at the first step to 0 at the last), so a policy
     that has learned to keep its grasp may then leave it to re-grasp. 0: constant. Off:
-    at 1 (seed 0), rxr_ipt turned the cube at 0.099 rad/s from the start grasp (0.011 at
-    0) but dropped 0.44 of the evaluation states and returned -18.34 (-2.24 at 0); rxr
-    stayed near holding still (docs/learning.md, rows AB5, AB6)."""
+    at 1, rxr_ipt's seeds 0-2 returned -7.61 on average on the evaluation set against
+    +0.78 at 0 and dropped 0.29 of its states against 0.12; seed 0 turned the cube at
+    0.099 rad/s from the start grasp by loosening the grasp to fewer than three fingertips,
+    seeds 1 and 2 at 0.023 and 0.011 (0.011 and 0.008 at 0); 0.5 and 0.75 did no better,
+    nor did rxr at 1 (docs/learning.md, rows AB5-AB10)."""
     rotation_gain: float = 0.0
     """Training-only shaping: each step's reward plus this times the step's rotation rate
     about +z, clipped to 0.6 rad/s (the gait reward's own term, so 2 weighs rotation three
