@@ -1,7 +1,8 @@
 """Where a run's gap to ``hold`` on the evaluation set comes from: its stored evaluation split
 into the episodes it dropped and the ones it held, each against ``hold``'s return from the
-same start states, with the rotation the held episodes earned (the gait reward pays 1 per
-rad). Reads ``evaluation.json`` only; nothing is run.
+same start states, with the rotation the held episodes turned (the gait reward pays 10
+per rad: its rotation term is a rate in rad/s, summed over 0.1-s steps). Reads
+``evaluation.json`` only; nothing is run.
 
 python docs/measurements/return_split.py HOLD_RUN RUN...
 """
