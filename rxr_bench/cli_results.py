@@ -224,9 +224,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         )
         if result.status == "failed":
             line += f": {result.error} (log {result.log})"
-        (bar.write if bar is not None else print)(line)
         if bar is not None:
+            bar.write(line)
             bar.update(1)
+        else:  # flushed: a sweep in the background logs each run as it ends, not at exit
+            print(line, flush=True)
 
     check_sweep(spec, args.engine, args.workers)
     runs = f"{total} run{'s' if total != 1 else ''}"

@@ -81,14 +81,20 @@ def test_a_killed_sweep_finishes_without_redoing_complete_runs(tmp_path: Path, e
     out = tmp_path / "sweep"
     grid = _sweep(out, "--workers", "1", *SMALLER, methods="fi", objects="cube", seeds="0-1")
     command = [str(SCRIPTS / "rxr-bench"), *grid]
-    process = subprocess.Popen(command, env=env, start_new_session=True,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    log = tmp_path / "sweep.log"  # a file, as a sweep in the background writes to one
+    buffered = {k: v for k, v in env.items() if k != "PYTHONUNBUFFERED"}  # Python's default
+    with log.open("w") as handle:
+        process = subprocess.Popen(command, env=buffered, start_new_session=True,
+                                   stdout=handle, stderr=subprocess.DEVNULL)  # fmt: skip
     first = out / "fi-gait-cube-mujoco-s0-smoke+custom" / "evaluation.json"
-    # wait for what the sweep skips: the run's status, written after its evaluation
+    second = out / "fi-gait-cube-mujoco-s1-smoke+custom"
+    # the first run's line reaches the log while the second runs: each run is logged as it
+    # ends, not when the sweep exits (nor lost with the buffer when it is killed)
     deadline = time.monotonic() + 240
-    while _status(first.parent) != "complete" and time.monotonic() < deadline:
-        time.sleep(0.5)
-    assert _status(first.parent) == "complete", "the first run did not finish in time"
+    while "[1/2] fi-gait-cube" not in log.read_text() and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert "[1/2] fi-gait-cube-mujoco-s0: complete" in log.read_text(), log.read_text()
+    assert _status(first.parent) == "complete" and _status(second) != "complete"
     os.killpg(process.pid, signal.SIGKILL)  # the sweep and the run in progress
     process.wait()
     stamp = first.stat().st_mtime_ns
