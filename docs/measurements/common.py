@@ -26,13 +26,13 @@ def parts(obj: str = "cube", hand: HandSpec = HAND):
     return load_task("gait"), sim
 
 
-def training_source(sim):
+def training_source(sim, **changes):
     """The main job's rxr_tree reset source (small budget, seed 0) on ``sim``: its training
-    resets, from the shared cache."""
+    resets, from the shared cache; ``changes`` replace source options (e.g. ``alpha``)."""
     spec = get_registry().get("reset_source", "rxr_tree")
     sizes = reset_source_sizes(get_budget("small"))
     options = {k: v for k, v in sizes.items() if k in spec.defaults()}
-    return spec.load_factory()(sim, "gait", seed=0, **options)
+    return spec.load_factory()(sim, "gait", seed=0, **{**options, **changes})
 
 
 def hold(observations: np.ndarray) -> np.ndarray:

@@ -11,14 +11,17 @@ each repetition starts where the last one ended:
   full action moves), one and three steps per waypoint.
 
 It also prints how many of the tree's path edges move some joint's setpoint by more than
-``ACTION_SCALE``: a policy cannot take them in one step.
+``ACTION_SCALE``: a policy cannot take them in one step. With ALPHA, the same for a tree of
+the main job's size grown with that action noise std instead of the paper's 0.15 rad
+(``rxr-bench tree --object cube --alpha ALPHA`` grows and caches it).
 
-python docs/measurements/tree_replay.py
+python docs/measurements/tree_replay.py [ALPHA]
 """
 
 from __future__ import annotations
 
 import itertools
+import sys
 
 import numpy as np
 from common import parts, training_source
@@ -29,7 +32,8 @@ CYCLE_OFFSET = 0.15
 SECONDS = 60.0
 
 _, sim = parts()
-grown = training_source(sim).trees[0]
+options = {"alpha": float(sys.argv[1])} if len(sys.argv) > 1 else {}
+grown = training_source(sim, **options).trees[0]
 tree = grown.result.tree
 low, high = sim.hand.joint_ranges[:, 0], sim.hand.joint_ranges[:, 1]
 
