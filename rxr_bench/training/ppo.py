@@ -544,13 +544,18 @@ class PPOTrainer:
         finally:
             collector.shutdown()
 
+    @property
+    def progress(self) -> float:
+        """The fraction of the run's steps done (the schedules of ``final_std`` and
+        ``pose_decay``)."""
+        return min(1.0, self.steps / max(1, self.total_steps))
+
     def schedule_std(self) -> None:
         """Set the action std for the next collection (``PPOConfig.final_std``)."""
         start, end = self.config.init_std, self.config.final_std
         if end <= 0:
             return
-        progress = min(1.0, self.steps / max(1, self.total_steps))
-        log_std = math.log(start) + progress * (math.log(end) - math.log(start))
+        log_std = math.log(start) + self.progress * (math.log(end) - math.log(start))
         self.net.actor.log_std.data.fill_(log_std)
 
     def validate(self) -> None:
@@ -573,8 +578,7 @@ class PPOTrainer:
             self._update(batch, buffer)
 
     def _update(self, batch: TensorDictBase, buffer: ReplayBuffer) -> None:
-        progress = min(1.0, self.steps / max(1, self.total_steps))
-        batch = scaled_rewards(batch, self.config, progress)
+        batch = scaled_rewards(batch, self.config, self.progress)
         with torch.no_grad():
             self.loss.value_estimator(batch)  # advantages once per batch, as in CleanRL
         buffer.empty()
