@@ -66,7 +66,7 @@ def replay(segment: list[int], hold: int, clip: float) -> str:
         turned += float(twist_about_z(quat, readout.object_quat)[0])
         quat, setpoints = readout.object_quat.copy(), readout.target[0].copy()
         now = (step + 1) * sim.hand.control_dt
-        if result.diverged[0] or readout.object_pos[0, 2] < sim.grasp.drop_height:
+        if result.diverged[0] or sim.dropped(readout)[0]:
             return f"dropped at {now:.1f} s after {cycles} whole cycles, {turned:+.2f} rad"
         held += 1
         if held == hold:
