@@ -15,6 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rxr_bench.envs import load_task
+
 
 def episodes(run: str) -> dict[str, np.ndarray]:
     returns = json.loads((Path(run) / "evaluation.json").read_text())["protocols"]["returns"]
@@ -22,7 +24,7 @@ def episodes(run: str) -> dict[str, np.ndarray]:
 
 
 hold = episodes(sys.argv[1])
-steps = int(hold["held_steps"].max())
+steps = load_task("gait").episode_steps  # a held episode runs them all
 print(f"hold: {hold['returns'].mean():+.2f} over {len(hold['returns'])} states ({steps} steps)")
 for run in sys.argv[2:]:
     mine = episodes(run)
