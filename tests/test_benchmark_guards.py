@@ -6,7 +6,11 @@ The slowdowns are several times what an idle machine needs, so that they still f
 floors with the machine loaded: a fixed sleep shrinks beside calls that contention has made
 slow (with two training runs beside the suite on 2 cores, a 0.02-s sleep per evaluation
 observation, 0.01 s per MuJoCo setpoint profile and a 3x update left ratios of 0.66, 0.81
-and 0.53, just above their floors)."""
+and 0.53, just above their floors). Where a fixed sleep still left a ratio above its floor on
+an idle machine whose calls were slower (December 23: a 3-s sleep per PPO update, 0.02 s
+per environment step in training and 0.05 s per PyBullet step left 0.57, 0.27 and 0.71
+against floors of 0.52, 0.25 and 0.69, and 0.05 s per G-RRT expansion 0.64 against 0.6), the
+call is stretched instead: it takes a multiple of its own time, on any machine."""
 
 from __future__ import annotations
 
@@ -82,7 +86,7 @@ def test_a_slower_evaluation_fails_its_floor(monkeypatch) -> None:
 
 def test_slower_ppo_updates_fail_the_env_alone_floor(monkeypatch) -> None:
     monkeypatch.setattr(test_ppo_speed, "ITERATIONS", 1)
-    monkeypatch.setattr(PPOTrainer, "update", slowed(PPOTrainer, "update", 3.0))
+    monkeypatch.setattr(PPOTrainer, "update", stretched(PPOTrainer, "update", 10.0))
     figures = test_ppo_speed.measure_training(rounds=1)
     assert figures["to_env"].best < test_ppo_speed.ENV_FLOOR  # type: ignore[union-attr]
 
@@ -91,7 +95,7 @@ def test_a_slower_environment_fails_the_ppo_bare_physics_floor(monkeypatch) -> N
     # the environment slowed inside training only: the bare rollout shares none of it
     monkeypatch.setattr(test_ppo_speed, "ITERATIONS", 1)
     monkeypatch.setattr(test_ppo_speed, "_env_alone", lambda: 1.0)  # not under test here
-    monkeypatch.setattr(EpisodeBatch, "step", slowed(EpisodeBatch, "step", 0.02))
+    monkeypatch.setattr(EpisodeBatch, "step", stretched(EpisodeBatch, "step", 5.0))
     figures = test_ppo_speed.measure_training(rounds=1)
     assert figures["to_bare"].best < test_ppo_speed.BARE_FLOOR  # type: ignore[union-attr]
 
@@ -113,12 +117,12 @@ def test_a_slower_mujoco_step_fails_its_floor(monkeypatch) -> None:
 def test_a_slower_pybullet_step_fails_its_floor(monkeypatch) -> None:
     from rxr_bench_plugins.simulators.pybullet_backend import PybulletSimulator
 
-    monkeypatch.setattr(PybulletSimulator, "_step", slowed(PybulletSimulator, "_step", 0.05))
+    monkeypatch.setattr(PybulletSimulator, "_step", stretched(PybulletSimulator, "_step", 3.0))
     ratio, _ = test_pybullet_speed.measure(rounds=1)
     assert ratio.best < test_pybullet_speed.FLOOR
 
 
 def test_a_slower_expansion_fails_the_grrt_physics_floor(monkeypatch) -> None:
-    monkeypatch.setattr(Grower, "expand", slowed(Grower, "expand", 0.05))
+    monkeypatch.setattr(Grower, "expand", stretched(Grower, "expand", 3.0))
     ratio, _ = test_tree_speed.measure_against_physics(rounds=1)
     assert ratio.best < test_tree_speed.PHYSICS_FLOOR
