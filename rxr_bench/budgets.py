@@ -43,7 +43,12 @@ test suite's PyBullet runs evaluate in seconds. 4 (``small``, ``smoke``), 2 (``m
 ``medium``): the evaluation set is drawn from several evaluation trees (``eval_tree_count``:
 eight of 500 nodes for ``small`` and ``medium``, four of 500 for ``mini``, two of 30 for
 ``smoke``; evaluation set v3). The eight evaluation trees and their checks add about 3.5
-minutes to a run from an empty cache. No budget validates during training by default
+minutes to a run from an empty cache. 5 (``small``): the training trees (the ``rxr_tree``
+resets and IPT's demonstrations) grow with a third of the paper's action noise,
+``tree_alpha`` 0.05 (was 0.15; every other budget keeps 0.15, ``medium`` not yet measured
+at 0.05). The evaluation set is unchanged (its trees keep 0.15), so version 5's figures are
+on version 4's states, and the states a run is evaluated on come from trees grown unlike
+the one it trained on. No budget validates during training by default
 (``validation_states``, ``validation_every``; :mod:`rxr_bench.training.validation`): ``--set``
 turns it on.
 """
@@ -102,6 +107,16 @@ class Budget:
     """G-RRT expansions drawn together (``TreeParams.batch``): 1 in every budget, Alg. 1 as
     written; ``--set tree_batch=16 --set kmax=1024`` is the paper's 16 x 1024 parallel
     samples, for a GPU backend (another tree)."""
+    tree_alpha: float = 0.15
+    """G-RRT action noise (rad): the standard deviation of each joint's setpoint change on a
+    tree edge, for the training trees (the ``rxr_tree`` source's ``alpha`` and IPT's
+    demonstrations) but not the evaluation trees, which stay the evaluation set's (0.15).
+    The paper's 0.15 by default; ``small`` (version 5) grows its training trees at 0.05,
+    whose edges a policy can follow within its action limit (0.15 rad per step): 3 % of
+    their path edges move a setpoint by more than one full action, against 98 % at 0.15,
+    and rxr_ipt and rxr trained on them keep the evaluation states better than holding
+    still, where at 0.15 they did not (docs/learning.md, "A tree a policy can follow",
+    rows AC1-AC6)."""
     trial_seconds: int = 60
     """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
     hand: until the object falls; 60 s caps it). Only ``smoke`` shortens it."""
@@ -124,10 +139,10 @@ BUDGETS: dict[str, Budget] = {
         gc_anneal_steps=80_000, sgs_pool=256, eval_tree_count=4,
     ),
     "small": Budget(
-        name="small", version="4", tree_nodes=4000, reset_nodes=2400, kmax=16,
+        name="small", version="5", tree_nodes=4000, reset_nodes=2400, kmax=16,
         train_steps=250_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
         bc_epochs=200, critic_steps=32_768, eval_episodes=32, eval_tree_nodes=4000, seeds=3,
-        gc_anneal_steps=200_000, sgs_pool=256, eval_tree_count=8,
+        gc_anneal_steps=200_000, sgs_pool=256, eval_tree_count=8, tree_alpha=0.05,
     ),
     "medium": Budget(
         name="medium", version="2", tree_nodes=10_000, reset_nodes=6000, kmax=16,
@@ -145,7 +160,7 @@ BUDGETS: dict[str, Budget] = {
 DEFAULT_BUDGET = "small"
 
 
-def reset_source_sizes(budget: Budget) -> dict[str, int]:
+def reset_source_sizes(budget: Budget) -> dict[str, int | float]:
     """The reset-source options a budget sizes (each source takes those it declares)."""
     return {
         "nodes": budget.tree_nodes,
@@ -155,6 +170,7 @@ def reset_source_sizes(budget: Budget) -> dict[str, int]:
         "batch": budget.tree_batch,
         "pool": budget.sgs_pool,
         "anneal_steps": budget.gc_anneal_steps,
+        "alpha": budget.tree_alpha,
     }
 
 
@@ -163,6 +179,21 @@ def get_budget(name: str) -> Budget:
         return BUDGETS[name]
     except KeyError:
         raise UsageError(unknown_name_message("budget", name, sorted(BUDGETS))) from None
+
+
+def _parse_field(key: str, kind: Any, text: str) -> int | float:
+    """One override's value: a positive number of the field's type."""
+    is_float = kind in (float, "float")
+    try:
+        value: int | float = float(text) if is_float else int(text)
+    except ValueError:
+        expects = "a number" if is_float else "an integer"
+        raise UsageError(f"budget field {key!r} expects {expects}, got {text!r}") from None
+    if is_float and not 0.0 < value < float("inf"):
+        raise UsageError(f"budget field {key!r} must be positive, got {text!r}")
+    if not is_float and value < 1:
+        raise UsageError(f"budget field {key!r} must be at least 1, got {value}")
+    return value
 
 
 def override(budget: Budget, pairs: list[str]) -> Budget:
@@ -178,13 +209,7 @@ def override(budget: Budget, pairs: list[str]) -> Budget:
         if key not in types or key in ("name", "version"):
             valid = ", ".join(k for k in types if k not in ("name", "version"))
             raise UsageError(f"unknown budget field {key!r}; valid: {valid}")
-        try:
-            value = int(text)
-        except ValueError:
-            raise UsageError(f"budget field {key!r} expects an integer, got {text!r}") from None
-        if value < 1:
-            raise UsageError(f"budget field {key!r} must be at least 1, got {value}")
-        changes[key] = value
+        changes[key] = _parse_field(key, types[key], text)
     changed = {k: v for k, v in changes.items() if getattr(budget, k) != v}
     if not changed:
         return budget

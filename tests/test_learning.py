@@ -251,6 +251,26 @@ def test_the_ipt_beta_option_scales_the_labels(shared_cache: Path) -> None:
     assert np.allclose(labels1[unclipped], labels2[unclipped] / 2, atol=1e-6)
 
 
+def test_the_budgets_tree_alpha_grows_the_trees_ipt_imitates(shared_cache: Path) -> None:
+    """``tree_alpha`` reaches IPT's trees: at 0.05 rad a tree edge's setpoint change is a
+    third of the paper's 0.15, so far fewer labels (twice the change, in units of the 0.15
+    rad action) reach the action bound: on the smoke tree 5 % of them instead of 53 %."""
+    from rxr_bench_plugins.pretraining.ipt import demonstrations
+
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    saturated, keys = [], []
+    try:
+        for budget in (get_budget("smoke"), override(get_budget("smoke"), ["tree_alpha=0.05"])):
+            context = PretrainContext(sim, task, "gait", None, None, PPOConfig(), budget, seed=0)
+            _, labels, _, source = demonstrations(context, 2.0)
+            saturated.append(float((np.abs(labels) >= 1.0).mean()))
+            keys.append(source["tree_key"])
+    finally:
+        sim.close()
+    assert keys[0] != keys[1]
+    assert saturated[0] > 0.4 and saturated[1] < 0.15, saturated
+
+
 def test_the_ipt_window_observes_each_state_from_its_ancestors_on_the_path(
     shared_cache: Path,
 ) -> None:
@@ -475,6 +495,21 @@ def test_budget_overrides_are_recorded_as_custom() -> None:
     assert override(get_budget("smoke"), []) is get_budget("smoke")
     with pytest.raises(UsageError, match="must be at least 1"):
         override(get_budget("smoke"), ["train_steps=0"])
+    with pytest.raises(UsageError, match=r"'train_steps' expects an integer, got '0\.5'"):
+        override(get_budget("smoke"), ["train_steps=0.5"])
+
+
+def test_tree_alpha_override_is_a_float_that_sizes_the_training_trees() -> None:
+    from rxr_bench.budgets import reset_source_sizes
+
+    budget = override(get_budget("smoke"), ["tree_alpha=0.05"])
+    assert budget.name == "smoke+custom" and budget.tree_alpha == 0.05
+    assert reset_source_sizes(budget)["alpha"] == 0.05
+    assert reset_source_sizes(get_budget("medium"))["alpha"] == 0.15  # the paper's
+    assert reset_source_sizes(get_budget("small"))["alpha"] == 0.05  # small v5's
+    for bad in ("0", "-0.1", "nan", "inf", "abc"):
+        with pytest.raises(UsageError, match=r"'tree_alpha' (must be positive|expects a number)"):
+            override(get_budget("smoke"), [f"tree_alpha={bad}"])
 
 
 def test_a_third_party_method_runs_end_to_end(

@@ -81,7 +81,10 @@ def demonstrations(
     from several starts, ``window`` > 1, is several pairs of one state)."""
     budget = context.budget
     params = TreeParams(
-        space=space_for_task(context.task_name), kmax=budget.kmax, batch=budget.tree_batch
+        space=space_for_task(context.task_name),
+        kmax=budget.kmax,
+        batch=budget.tree_batch,
+        alpha=budget.tree_alpha,
     )
     trees = grow_forest(
         context.sim, params, context.task_name, budget.tree_nodes, budget.reset_nodes,
