@@ -172,7 +172,10 @@ def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(pybullet_smoke_run: Path
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     """On the tree's pairs, cloning never leaves the actor worse on held-out demonstrations
     than it started; after critic pre-training, the value loss on held-out imitation
-    rollouts is far lower."""
+    rollouts is far lower. The actor's normalisation comes from one batch of rollouts
+    (ipt v4), where the setpoints move: from the demonstrations (v3) the setpoint inputs'
+    variance was about 1e-6 or less (each state observed from itself as a start: all 0), untouched
+    it would be 1."""
     budget = override(get_budget("smoke"), ["critic_steps=6144", "bc_epochs=200"])
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     try:
@@ -193,6 +196,9 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     assert figures["bc_heldout_after"] <= figures["bc_heldout_before"], figures
     assert 0 <= figures["bc_epoch_kept"] <= 200
     assert figures["critic_loss_after"] < 0.5 * figures["critic_loss_before"], figures
+    assert figures["norm_steps"] == 8 * budget.rollout_steps
+    setpoint_var = net.actor.norm.var[15:30]  # gait's q_setpoint - s0 inputs
+    assert (setpoint_var > 1e-4).all() and (setpoint_var < 0.1).all(), setpoint_var
 
 
 def _pairs(seed: int, predictable: bool) -> tuple[np.ndarray, np.ndarray]:

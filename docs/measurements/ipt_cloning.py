@@ -2,6 +2,7 @@
 the main job's tree (budget ``small``, gait, cube, MuJoCo; from the shared tree cache or grown
 once) with each path state observed from itself and its W - 1 nearest ancestors as an
 episode's start (``ipt`` option ``window``), cloned as ``ipt`` clones them (the run's actor,
+its normalisation from one batch of rollouts on the ``rxr_tree`` resets as in ipt v4,
 ``bc_epochs`` epochs, early stopping on held-out states). Prints the pairs, the labels'
 variance and the held-out MSE before and after cloning: their ratio is how much of the
 labels' variance cloning predicts on states it did not see.
@@ -17,23 +18,32 @@ import time
 import numpy as np
 import torch
 
-from rxr_bench.budgets import get_budget
+from rxr_bench.budgets import get_budget, reset_source_sizes
 from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.pretraining import PretrainContext
 from rxr_bench.training.ppo import ActorCritic
 from rxr_bench.training.ppo_config import PPOConfig
-from rxr_bench_plugins.pretraining.ipt import clone, demonstrations
+from rxr_bench_plugins.pretraining.ipt import clone, demonstrations, observe_rollouts
+from rxr_bench_plugins.reset_sources.tree_source import TreeResets
 
 
 def main(windows: list[int]) -> None:
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
     config, budget = PPOConfig(), get_budget("small")
+    sizes = reset_source_sizes(budget)
+    declared = ("nodes", "reset_nodes", "kmax", "batch", "alpha")
+    source = TreeResets(sim, "gait", seed=0, **{k: sizes[k] for k in declared})  # as a run
     try:
         for window in windows:
-            context = PretrainContext(sim, task, "gait", None, None, config, budget, seed=0)
-            observations, labels, states, _ = demonstrations(context, 2.0, window)
             torch.manual_seed(0)  # as a run seeds torch before making its networks
-            actor = ActorCritic.for_batch(EpisodeBatch(task, sim, 1), config).actor
+            batch = EpisodeBatch(task, sim, budget.num_envs, "down", source, 0)
+            env = RxrTorchEnv(batch, source, seed=0, schedule_steps=budget.train_steps)
+            net = ActorCritic.for_batch(batch, config)
+            context = PretrainContext(sim, task, "gait", env, net, config, budget, seed=0)
+            observations, labels, states, _ = demonstrations(context, 2.0, window)
+            observe_rollouts(context)
+            actor = net.actor
             start = time.perf_counter()
             result = clone(actor, observations, labels, epochs=budget.bc_epochs, seed=0,
                            states=states)  # fmt: skip

@@ -11,6 +11,8 @@
    ``bc_epochs`` epochs of Adam on four fifths of the demonstrations; the actor kept is the
    one of the epoch with the lowest error on the fifth held out (epoch 0: the untrained
    actor), so cloning goes only as far as it generalises to states it did not see.
+   The actor's observation normalisation is set first, from rollouts of the untrained
+   policy on the training resets (the statistics PPO gives an actor after its first batch).
 3. Critic pre-training: rollouts of the imitation policy (``critic_steps`` environment steps,
    paper: 2M) train the critic on lambda = 1 returns (bootstrapped only where a batch cuts an
    episode), so PPO does not start from a random critic that would wash the imitation policy
@@ -19,6 +21,15 @@
 It reports the actor's MSE on its training pairs and on the held-out pairs before and after
 cloning, the epoch kept, the floor (the lowest MSE any policy can reach on the pairs), and
 the critic's value loss on a held-out batch of imitation rollouts before and after.
+
+Version 4: the actor's observation normalisation comes from one PPO batch of the untrained
+policy's rollouts on the training resets (:func:`observe_rollouts`), not from the
+demonstrations. Version 3 set it from the demonstrations, where every state is observed as an
+episode started there, so the setpoint inputs (``q_setpoint - s0``) are all 0: their spread
+was about 1e-4 of the clip, and in training, where the setpoints move, every one of them read
++-5 through first-layer weights cloning had never trained. That, not the labels, is why the
+v3 cloned actor dropped every evaluation state (December 22: ``--set train_steps=1`` returned
+-46.64 with drop 1.00, the untrained actor +7.86 / 0.06).
 
 Version 3: early stopping on held-out demonstrations. Measured on the cube's small-budget
 tree (662 pairs, labels saturated on 46 % of joints), cloning every pair for 200 epochs
@@ -224,11 +235,12 @@ def clone(
     """Behaviour cloning with early stopping: fit the actor's mean action to the labels of
     all but every HELD_OUT-th demonstrated state (in a seeded order; ``states`` numbers the
     state of each pair, default one state per pair), keep the weights of the epoch with the
-    lowest held-out MSE (0: the actor as given). Returns the figures."""
+    lowest held-out MSE (0: the actor as given). Returns the figures. The actor's
+    observation normalisation is left as given (:func:`observe_rollouts` sets it from the
+    observations training will see, not from the demonstrations')."""
     held, train = _split(len(observations), seed, states)
     device = actor.log_std.device  # the trainer's (a resident environment's device)
     obs, target = torch.from_numpy(observations).to(device), torch.from_numpy(labels).to(device)
-    actor.update_norm(obs[train])
     train_obs, train_target = obs[train], target[train]
     held_obs, held_target = obs[held], target[held]
     train_before = squared_error(actor.mean_action, train_obs, train_target)
@@ -256,6 +268,26 @@ def clone(
     }
 
 
+def observe_rollouts(context: PretrainContext) -> int:
+    """Set the actor's observation normalisation from one PPO batch of the untrained
+    policy's rollouts on the training resets (the statistics PPO's first update gives an
+    actor that was not pre-trained), and return the steps taken. Not from the
+    demonstrations: each path state is observed as an episode started there, where the
+    setpoints are the start's, so the setpoint inputs are all 0 there; normalised by their
+    near-zero spread, any setpoint motion in training reads as the clip (5), through
+    first-layer weights cloning never trained (ipt v3: the cloned actor dropped every
+    evaluation state)."""
+    env, net = context.env, context.net
+    frames = env.batch.n * context.budget.rollout_steps
+    collector = net.collector(env, frames, frames)
+    try:
+        for batch in collector:
+            net.actor.update_norm(batch.get("observation"))
+    finally:
+        collector.shutdown()
+    return frames
+
+
 def label_spread(observations: np.ndarray, labels: np.ndarray) -> float:
     """The lowest MSE any policy can reach on these pairs: a node with several children in
     the tree is one observation with several labels, and the best a policy can do there is
@@ -281,6 +313,7 @@ class ImitationPretraining(Pretrainer):
 
     def run(self, context: PretrainContext) -> dict[str, Any]:
         observations, labels, states, source = demonstrations(context, self.beta, self.window)
+        norm_steps = observe_rollouts(context)
         cloning = clone(context.net.actor, observations, labels,
                         epochs=context.budget.bc_epochs, seed=context.seed,
                         states=states)  # fmt: skip
@@ -289,6 +322,7 @@ class ImitationPretraining(Pretrainer):
             "pairs": len(observations),
             "states": len(np.unique(states)),
             "distinct_observations": len({o.tobytes() for o in observations}),
+            "norm_steps": norm_steps,
             **cloning,
             "bc_mse_floor": label_spread(observations, labels),
             **critic,
