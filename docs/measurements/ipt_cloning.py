@@ -5,7 +5,9 @@ episode's start (``ipt`` option ``window``), cloned as ``ipt`` clones them (the 
 its normalisation from one batch of rollouts on the ``rxr_tree`` resets as in ipt v4,
 ``bc_epochs`` epochs, early stopping on held-out states). Prints the pairs, the labels'
 variance and the held-out MSE before and after cloning: their ratio is how much of the
-labels' variance cloning predicts on states it did not see.
+labels' variance cloning predicts on states it did not see. First, the spread of the joint
+and setpoint inputs over the pairs (with window 1 the setpoint inputs are all 0: why ipt v4
+does not normalise the actor's inputs by the demonstrations).
 
 python docs/measurements/ipt_cloning.py W [W ...]   (docs/learning.md "IPT's labels": 1 8)
 """
@@ -48,6 +50,13 @@ def main(windows: list[int]) -> None:
             result = clone(actor, observations, labels, epochs=budget.bc_epochs, seed=0,
                            states=states)  # fmt: skip
             variance = float(((labels - labels.mean(0)) ** 2).mean())
+            joints = len(labels[0])  # inputs [q - s0, q_setpoint - s0, contacts]
+            spread = observations.std(0)
+            print(
+                f"window {window}: inputs' spread over the pairs: q - s0 "
+                f"{spread[:joints].min():.3f}-{spread[:joints].max():.3f}, q_setpoint - s0 "
+                f"{spread[joints : 2 * joints].min():.3f}-{spread[joints : 2 * joints].max():.3f}"
+            )
             print(
                 f"window {window}: {len(observations)} pairs of {len(np.unique(states))} "
                 f"states, label variance {variance:.4f}, held-out MSE "
