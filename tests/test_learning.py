@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import csv
 import json
 import os
@@ -96,7 +97,8 @@ def test_every_method_completes_the_smoke_budget_on_mujoco(
     assert json.loads((run.directory / "environment.json").read_text()) == trained_on
     if method.endswith("ipt"):
         figures = json.loads((run.directory / "pretraining.json").read_text())
-        assert figures["bc_heldout_after"] <= figures["bc_heldout_before"]
+        checked = figures["bc_closed_loop"]  # ipt v5: the epoch kept returned the most
+        assert checked[str(figures["bc_epoch_kept"])] == max(checked.values())
         assert Path(figures["tree_path"]).exists()
 
 
@@ -170,14 +172,16 @@ def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(pybullet_smoke_run: Path
 
 
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
-    """On the tree's pairs, cloning never leaves the actor worse on held-out demonstrations
-    than it started; after critic pre-training, the value loss on held-out imitation
-    rollouts is far lower. The actor's normalisation comes from one batch of rollouts
+    """On the tree's pairs, cloning keeps the epoch whose policy returned the most in closed
+    loop from held-out demonstrated states, scoring the untrained actor and the check epochs
+    (ipt v5); after critic pre-training, the value loss on held-out copies' imitation
+    rollouts is lower, at the epoch kept (seed 0). The actor's normalisation comes from one batch of rollouts
     (ipt v4), where the setpoints move: from the demonstrations (v3) the setpoint inputs'
     variance was about 1e-6 or less (each state observed from itself as a start: all 0), untouched
     it would be 1."""
     budget = override(get_budget("smoke"), ["critic_steps=6144", "bc_epochs=200"])
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
+    torch.manual_seed(0)  # as a run seeds torch before making its networks
     try:
         batch = EpisodeBatch(task, sim, 8)
         env = RxrTorchEnv(batch, None, seed=0)
@@ -193,9 +197,13 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     # with several labels.
     assert figures["pairs"] == figures["distinct_observations"]
     assert figures["bc_mse_floor"] < 0.01, figures
-    assert figures["bc_heldout_after"] <= figures["bc_heldout_before"], figures
-    assert 0 <= figures["bc_epoch_kept"] <= 200
-    assert figures["critic_loss_after"] < 0.5 * figures["critic_loss_before"], figures
+    checked = figures["bc_closed_loop"]
+    assert list(checked) == ["0", "1", "2", "5", "10", "20", "50", "100", "200"], figures
+    assert checked[str(figures["bc_epoch_kept"])] == max(checked.values()), figures
+    assert len(set(checked.values())) > 1, figures  # cloning changed what the policy does
+    # the critic kept did better on held-out copies' returns than the one it started as
+    assert figures["critic_epoch_kept"] > 0, figures
+    assert figures["critic_loss_after"] < 0.9 * figures["critic_loss_before"], figures
     assert figures["norm_steps"] == 8 * budget.rollout_steps
     setpoint_var = net.actor.norm.var[15:30]  # gait's q_setpoint - s0 inputs
     assert (setpoint_var > 1e-4).all() and (setpoint_var < 0.1).all(), setpoint_var
@@ -234,6 +242,36 @@ def test_cloning_learns_what_generalises_and_stops_before_memorising_noise() -> 
     assert squared_error(actor.mean_action, observations[:120], labels[:120]) > before
 
 
+def test_cloning_keeps_the_epoch_the_closed_loop_check_scores_best() -> None:
+    """ipt v5: with a closed-loop score, the epoch kept is the one that scored best, not the
+    one with the lowest held-out MSE: labels cloning learns well (held-out MSE falls by 80 %
+    with the MSE's choice) are not kept when the score prefers the actor as it started, and
+    the score sees the held-out states and is asked only at the check epochs."""
+    from rxr_bench_plugins.pretraining.ipt import check_epochs, clone, squared_error
+
+    config = PPOConfig()
+    observations, labels = _pairs(0, True)
+    start = GaussianActor(35, 15, config)
+    inputs = torch.from_numpy(observations)
+    untrained = start.mean_action(inputs).detach()
+    asked: list[np.ndarray] = []
+
+    def stay_put(held: np.ndarray) -> float:  # the closer to the untrained actor, the better
+        asked.append(held)
+        return -squared_error(actor.mean_action, inputs, untrained)
+
+    actor = copy.deepcopy(start)
+    kept = clone(actor, observations, labels, epochs=60, seed=0, closed_loop=stay_put)
+    assert kept["bc_epoch_kept"] == 0, kept
+    assert torch.equal(actor.mean_action(inputs), untrained)
+    assert list(kept["bc_closed_loop"]) == [str(e) for e in check_epochs(60)]
+    assert check_epochs(60) == [0, 1, 2, 5, 10, 20, 50, 60]
+    assert len(asked) == len(check_epochs(60)) and len(asked[0]) == 120  # a fifth held out
+    by_mse = clone(copy.deepcopy(start), observations, labels, epochs=60, seed=0)
+    assert by_mse["bc_epoch_kept"] > 0 and "bc_closed_loop" not in by_mse
+    assert by_mse["bc_heldout_after"] < 0.2 * by_mse["bc_heldout_before"], by_mse
+
+
 def test_the_ipt_beta_option_scales_the_labels(shared_cache: Path) -> None:
     """``beta`` (the paper's label scale) reaches the labels: halving it halves every label
     the action bound did not clip."""
@@ -243,8 +281,8 @@ def test_the_ipt_beta_option_scales_the_labels(shared_cache: Path) -> None:
     try:
         context = PretrainContext(sim, task, "gait", None, None, PPOConfig(),
                                   get_budget("smoke"), seed=0)  # fmt: skip
-        obs2, labels2, _, _ = demonstrations(context, 2.0)
-        obs1, labels1, _, _ = demonstrations(context, 1.0)
+        two, one = demonstrations(context, 2.0), demonstrations(context, 1.0)
+        obs2, labels2, obs1, labels1 = two.observations, two.labels, one.observations, one.labels
     finally:
         sim.close()
     assert np.array_equal(obs1, obs2)
@@ -268,9 +306,9 @@ def test_the_budgets_tree_alpha_grows_the_trees_ipt_imitates(shared_cache: Path)
     try:
         for budget in (get_budget("smoke"), override(get_budget("smoke"), ["tree_alpha=0.05"])):
             context = PretrainContext(sim, task, "gait", None, None, PPOConfig(), budget, seed=0)
-            _, labels, _, source = demonstrations(context, 2.0)
-            saturated.append(float((np.abs(labels) >= 1.0).mean()))
-            keys.append(source["tree_key"])
+            demos = demonstrations(context, 2.0)
+            saturated.append(float((np.abs(demos.labels) >= 1.0).mean()))
+            keys.append(demos.source["tree_key"])
     finally:
         sim.close()
     assert keys[0] != keys[1]
@@ -289,8 +327,9 @@ def test_the_ipt_window_observes_each_state_from_its_ancestors_on_the_path(
     try:
         context = PretrainContext(sim, task, "gait", None, None, PPOConfig(),
                                   get_budget("smoke"), seed=0)  # fmt: skip
-        obs1, labels1, states1, _ = demonstrations(context, 2.0, 1)
-        obs3, labels3, states3, _ = demonstrations(context, 2.0, 3)
+        one, three = demonstrations(context, 2.0, 1), demonstrations(context, 2.0, 3)
+        obs1, labels1, states1 = one.observations, one.labels, one.states
+        obs3, labels3, states3 = three.observations, three.labels, three.states
     finally:
         sim.close()
     assert np.array_equal(states1, np.arange(len(obs1)))

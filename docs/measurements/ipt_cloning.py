@@ -43,7 +43,8 @@ def main(windows: list[int]) -> None:
             env = RxrTorchEnv(batch, source, seed=0, schedule_steps=budget.train_steps)
             net = ActorCritic.for_batch(batch, config)
             context = PretrainContext(sim, task, "gait", env, net, config, budget, seed=0)
-            observations, labels, states, _ = demonstrations(context, 2.0, window)
+            demos = demonstrations(context, 2.0, window)
+            observations, labels, states = demos.observations, demos.labels, demos.states
             observe_rollouts(context)
             actor = net.actor
             start = time.perf_counter()

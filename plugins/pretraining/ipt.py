@@ -8,9 +8,11 @@
    task's order (for gait: the most-rotated path), so every state is one demonstration with
    one label.
 2. Behaviour cloning: the actor's mean action regresses the labels (MSE), up to
-   ``bc_epochs`` epochs of Adam on four fifths of the demonstrations; the actor kept is the
-   one of the epoch with the lowest error on the fifth held out (epoch 0: the untrained
-   actor), so cloning goes only as far as it generalises to states it did not see.
+   ``bc_epochs`` epochs of Adam on four fifths of the demonstrated states; the actor kept is
+   the one, among those after the :func:`check_epochs` (epoch 0: the untrained actor), whose
+   deterministic policy returns the most in closed loop, one episode from each of up to 32
+   of the states held out (:func:`closed_loop_return`), so cloning goes only as far as it
+   makes a policy that does better on states it did not see than the one it started from.
    The actor's observation normalisation is set first, from rollouts of the untrained
    policy on the training resets (the statistics PPO gives an actor after its first batch).
 3. Critic pre-training: rollouts of the imitation policy (``critic_steps`` environment steps,
@@ -19,8 +21,17 @@
    out.
 
 It reports the actor's MSE on its training pairs and on the held-out pairs before and after
-cloning, the epoch kept, the floor (the lowest MSE any policy can reach on the pairs), and
-the critic's value loss on a held-out batch of imitation rollouts before and after.
+cloning, the epoch kept and each checked epoch's closed-loop return (``bc_closed_loop``), the
+floor (the lowest MSE any policy can reach on the pairs), and the critic's value loss on a
+held-out batch of imitation rollouts before and after.
+
+Version 5: the epoch is chosen by the closed-loop return on held-out states, not by the
+held-out MSE. On the main job's tree (small v5, cube, seed 0) the held-out MSE barely moves
+(0.2152 at epoch 0, 0.2124 at its lowest, epoch 20), while in closed loop every epoch checked
+is far worse than the untrained actor: from 32 training resets +26.6 (drop 0.00) at epoch 0,
++10.7 (0.19) after one epoch, -21.3 (0.59) after 50, and v4 kept epoch 94
+(``docs/measurements/ipt_closed_loop.py``). What cloning learns of these labels is about
+their mean, a drift of the setpoints that a deterministic policy applies at every step.
 
 Version 4: the actor's observation normalisation comes from one PPO batch of the untrained
 policy's rollouts on the training resets (:func:`observe_rollouts`), not from the
@@ -51,20 +62,23 @@ import copy
 import itertools
 import math
 from collections.abc import Callable, Iterable
-from dataclasses import asdict
+from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 import torch
 
 from rxr_bench.errors import UsageError
+from rxr_bench.evaluation.evalset import EvalSet
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
+from rxr_bench.protocols import EpisodePlan, run_episodes
 from rxr_bench.task import ACTION_SCALE
 from rxr_bench.training.ppo import (
     LEARNING_THREADS,
     GaussianActor,
     PPOConfig,
+    deterministic,
     torch_threads,
     value_targets,
 )
@@ -83,13 +97,29 @@ CRITIC_LEARNING_RATE = 1e-3
 """Higher than PPO's: the critic starts at zero and must reach returns of order 10."""
 
 
-def demonstrations(
-    context: PretrainContext, beta: float = BETA, window: int = 1
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-    """(observations, labels, states) from the task's tree paths, and where the trees came
-    from: the budget's ``tree_count`` trees (seeds 0, 1, ...), as the ``rxr_tree`` source
-    grows them. ``states`` numbers the demonstrated state of each pair (a state observed
-    from several starts, ``window`` > 1, is several pairs of one state)."""
+@dataclass(frozen=True)
+class Demonstrations:
+    """IPT's demonstrations: observation-label pairs from the tree paths."""
+
+    observations: np.ndarray
+    """(pairs, features): each pair's observation."""
+    labels: np.ndarray
+    """(pairs, joints): each pair's action label."""
+    states: np.ndarray
+    """(pairs,): the demonstrated state each pair observes (a state observed from several
+    starts, ``window`` > 1, is several pairs of one state)."""
+    starts: np.ndarray
+    """(states, ...): each demonstrated state's simulator state, by its number in ``states``
+    (where closed-loop checks start episodes)."""
+    goals: np.ndarray
+    """(states, 4): each demonstrated state's goal."""
+    source: dict[str, Any]
+    """Where the trees came from."""
+
+
+def demonstrations(context: PretrainContext, beta: float = BETA, window: int = 1) -> Demonstrations:
+    """The demonstrations of the task's tree paths: the budget's ``tree_count`` trees (seeds
+    0, 1, ...), as the ``rxr_tree`` source grows them."""
     budget = context.budget
     params = TreeParams(
         space=space_for_task(context.task_name),
@@ -101,7 +131,7 @@ def demonstrations(
         context.sim, params, context.task_name, budget.tree_nodes, budget.reset_nodes,
         budget.tree_count, progress=context.progress,
     )  # fmt: skip
-    pairs = [_labelled(context, g.result.tree, g.paths, beta, window) for g in trees]
+    parts = [_labelled(context, g.result.tree, g.paths, beta, window) for g in trees]
     sources = [
         {
             "tree_key": g.result.key,
@@ -110,21 +140,22 @@ def demonstrations(
         }
         for g in trees
     ]
-    source = sources[0] if len(trees) == 1 else {"trees": sources}
-    offsets = np.cumsum([0] + [int(states.max()) + 1 for _, _, states in pairs[:-1]])
-    return (
-        np.concatenate([observations for observations, _, _ in pairs]),
-        np.concatenate([labels for _, labels, _ in pairs]),
-        np.concatenate(
-            [states + offset for (_, _, states), offset in zip(pairs, offsets, strict=True)]
+    offsets = np.cumsum([0] + [len(part.starts) for part in parts[:-1]])
+    return Demonstrations(
+        observations=np.concatenate([part.observations for part in parts]),
+        labels=np.concatenate([part.labels for part in parts]),
+        states=np.concatenate(
+            [part.states + offset for part, offset in zip(parts, offsets, strict=True)]
         ),
-        source,
+        starts=np.concatenate([part.starts for part in parts]),
+        goals=np.concatenate([part.goals for part in parts]),
+        source=sources[0] if len(trees) == 1 else {"trees": sources},
     )
 
 
 def _labelled(
     context: PretrainContext, tree: Tree, paths: PathSet, beta: float, window: int
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> Demonstrations:
     # One demonstration per state: paths share their ancestors, and a state's label is its
     # successor on the first path through it (paths come in the task's order).
     successor: dict[int, tuple[int, int]] = {}
@@ -158,10 +189,13 @@ def _labelled(
         pair_labels.append(labels[have])
         pair_states.append(states[have])
         start = np.where(have, tree.parent[np.maximum(start, 0)], -1)
-    return (
-        np.concatenate(observations).astype(np.float32),
-        np.concatenate(pair_labels),
-        np.concatenate(pair_states),
+    return Demonstrations(
+        observations=np.concatenate(observations).astype(np.float32),
+        labels=np.concatenate(pair_labels),
+        states=np.concatenate(pair_states),
+        starts=tree.states[first_idx],
+        goals=goal,
+        source={},
     )
 
 
@@ -223,6 +257,19 @@ def _split(pairs: int, seed: int, states: np.ndarray | None) -> tuple[np.ndarray
     return held, (rest if len(rest) else held)
 
 
+CHECK_EPOCHS = (0, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000)
+"""The cloning epochs whose actor a closed-loop check scores (up to the budget's
+``bc_epochs``, which is always scored): every epoch's would cost an evaluation each, and the
+early epochs are where cloning changes a near-zero actor most."""
+CHECK_STATES = 32
+"""Held-out demonstrated states a closed-loop check starts an episode from (at most)."""
+
+
+def check_epochs(epochs: int) -> list[int]:
+    """The epochs a closed-loop check scores in ``epochs`` of cloning."""
+    return sorted({e for e in CHECK_EPOCHS if e <= epochs} | {epochs})
+
+
 def clone(
     actor: GaussianActor,
     observations: np.ndarray,
@@ -231,41 +278,94 @@ def clone(
     epochs: int,
     seed: int,
     states: np.ndarray | None = None,
-) -> dict[str, float]:
+    closed_loop: Callable[[np.ndarray], float] | None = None,
+) -> dict[str, Any]:
     """Behaviour cloning with early stopping: fit the actor's mean action to the labels of
     all but every HELD_OUT-th demonstrated state (in a seeded order; ``states`` numbers the
-    state of each pair, default one state per pair), keep the weights of the epoch with the
-    lowest held-out MSE (0: the actor as given). Returns the figures. The actor's
-    observation normalisation is left as given (:func:`observe_rollouts` sets it from the
-    observations training will see, not from the demonstrations')."""
+    state of each pair, default one state per pair) and keep the weights of the epoch that
+    scores best (0: the actor as given; the earliest on a tie). Without ``closed_loop`` the
+    score is the held-out MSE, every epoch (ipt v3, v4); with it, ``closed_loop(held)``, the
+    held-out states' numbers, scores the actor as it stands (higher is better) at the
+    :func:`check_epochs` (ipt v5). Returns the figures. The actor's observation
+    normalisation is left as given (:func:`observe_rollouts` sets it from the observations
+    training will see, not from the demonstrations')."""
     held, train = _split(len(observations), seed, states)
+    held_states = np.unique(held if states is None else states[held])
     device = actor.log_std.device  # the trainer's (a resident environment's device)
     obs, target = torch.from_numpy(observations).to(device), torch.from_numpy(labels).to(device)
     train_obs, train_target = obs[train], target[train]
     held_obs, held_target = obs[held], target[held]
     train_before = squared_error(actor.mean_action, train_obs, train_target)
     held_before = squared_error(actor.mean_action, held_obs, held_target)
-    best = {"error": held_before, "epoch": 0}
+    checked: dict[int, float] = {}
+
+    def score() -> float:
+        if closed_loop is None:
+            return -squared_error(actor.mean_action, held_obs, held_target)
+        return closed_loop(held_states)
+
+    best = {"score": score(), "epoch": 0, "heldout": held_before}
+    checked[0] = best["score"]
     weights = copy.deepcopy(actor.net.state_dict())
+    scored = set(check_epochs(epochs)) if closed_loop is not None else None
 
     def keep_best(epoch: int) -> None:
-        error = squared_error(actor.mean_action, held_obs, held_target)
-        if error < best["error"]:
-            best.update(error=error, epoch=epoch)
+        if scored is not None and epoch not in scored:
+            return
+        value = score()
+        if scored is not None:
+            checked[epoch] = value
+        if value > best["score"]:
+            error = squared_error(actor.mean_action, held_obs, held_target)
+            best.update(score=value, epoch=epoch, heldout=error)
             weights.update(copy.deepcopy(actor.net.state_dict()))
 
     fit(actor.mean_action, actor.net.parameters(), train_obs, train_target, epochs=epochs,
         batch=BC_BATCH, learning_rate=BC_LEARNING_RATE, seed=seed,
         after_epoch=keep_best)  # fmt: skip
     actor.net.load_state_dict(weights)
-    return {
+    figures: dict[str, Any] = {
         "bc_mse_before": train_before,
         "bc_mse_after": squared_error(actor.mean_action, train_obs, train_target),
         "bc_heldout_before": held_before,
-        "bc_heldout_after": best["error"],
+        "bc_heldout_after": best["heldout"],
         "bc_epoch_kept": best["epoch"],
         "bc_heldout_pairs": len(held),
     }
+    if closed_loop is not None:
+        figures["bc_closed_loop"] = {str(e): v for e, v in sorted(checked.items())}
+    return figures
+
+
+def closed_loop_return(
+    context: PretrainContext, demos: Demonstrations, count: int = CHECK_STATES
+) -> Callable[[np.ndarray], float]:
+    """A closed-loop score for :func:`clone`: the actor's deterministic policy run for one
+    episode (the task's length, full gravity) from each of ``count`` of the held-out
+    demonstrated states (drawn with the run's seed, the same for every epoch scored), scored
+    by its mean return, as the ``returns`` protocol scores the evaluation set. States the
+    cloning never saw: a label fitted there is worth keeping only if the policy it makes
+    keeps the object and the reward better than the actor it started from."""
+    policy = deterministic(context.net)
+    chosen: dict[str, EvalSet] = {}
+
+    def score(held_states: np.ndarray) -> float:
+        if "set" not in chosen:
+            rng = np.random.default_rng(context.seed)
+            pick = np.sort(rng.choice(held_states, min(count, len(held_states)), replace=False))
+            chosen["set"] = EvalSet(
+                task=context.task_name, object=context.sim.geometry.name,
+                simulator=context.sim.name, states=demos.starts[pick], goals=demos.goals[pick],
+                tree_key="ipt-held-out", tree_nodes=len(demos.starts),
+            )  # fmt: skip
+        gravity = context.sim.params.gravity
+        try:
+            records = run_episodes(policy, context.task, context.sim, chosen["set"], EpisodePlan())
+        finally:
+            context.sim.set_gravity(gravity)
+        return float(np.mean(records.returns))
+
+    return score
 
 
 def observe_rollouts(context: PretrainContext) -> int:
@@ -312,60 +412,78 @@ class ImitationPretraining(Pretrainer):
         self.window = int(window)
 
     def run(self, context: PretrainContext) -> dict[str, Any]:
-        observations, labels, states, source = demonstrations(context, self.beta, self.window)
+        demos = demonstrations(context, self.beta, self.window)
         norm_steps = observe_rollouts(context)
-        cloning = clone(context.net.actor, observations, labels,
-                        epochs=context.budget.bc_epochs, seed=context.seed,
-                        states=states)  # fmt: skip
+        cloning = clone(context.net.actor, demos.observations, demos.labels,
+                        epochs=context.budget.bc_epochs, seed=context.seed, states=demos.states,
+                        closed_loop=closed_loop_return(context, demos))  # fmt: skip
         critic = self._pretrain_critic(context)
         return {
-            "pairs": len(observations),
-            "states": len(np.unique(states)),
-            "distinct_observations": len({o.tobytes() for o in observations}),
+            "pairs": len(demos.observations),
+            "states": len(demos.starts),
+            "distinct_observations": len({o.tobytes() for o in demos.observations}),
             "norm_steps": norm_steps,
             **cloning,
-            "bc_mse_floor": label_spread(observations, labels),
+            "bc_mse_floor": label_spread(demos.observations, demos.labels),
             **critic,
-            **source,
+            **demos.source,
         }
 
     def _pretrain_critic(self, context: PretrainContext) -> dict[str, float]:
         """Alg. 3, value pre-training: collect rollouts of the imitation policy, then regress
-        the critic on their returns. The returns are lambda = 1 (Monte Carlo) returns,
-        bootstrapped with the untrained critic only where a batch cuts an episode, so the
-        targets are fixed and the regression is well posed. One copy in five is held out to
-        measure the value loss before and after."""
+        the critic on their returns. The returns are lambda = 1 (Monte Carlo) returns over
+        each copy's whole collected trajectory, so the targets are fixed and the regression
+        is well posed; the steps of each copy's last episode, which collection cuts and only
+        the untrained critic could bootstrap, are left out (ipt v5: returns computed batch by
+        batch were cut every 64 steps, and an imitation policy that holds the object, whose
+        episodes outlast a batch, left every target a partial sum the critic could not
+        predict from the state). One copy in five is held out: the critic kept is the one of
+        the epoch with the lowest value loss there (epoch 0: the critic as it started; ipt
+        v5), so the regression stops before it memorises the few episodes it saw."""
         env, net = context.env, context.net
         frames = env.batch.n * 64
         iterations = max(2, math.ceil(context.budget.critic_steps / frames))
         collector = net.collector(env, frames, iterations * frames)
         fixed = PPOConfig(**{**asdict(context.config), "lmbda": 1.0})
-        observations, targets = [], []
+        batches = []
         bar = Progress(iterations * frames, "IPT critic rollouts", "step", enabled=context.progress)
         try:
             for batch in collector:
-                batch = value_targets(batch, net, fixed)
-                observations.append(batch.get("critic_observation"))
-                targets.append(batch.get("value_target"))
+                batches.append(batch)
                 bar.update(frames)
         finally:
             bar.close()
             collector.shutdown()
-        obs = torch.cat(observations, dim=1)  # [copies, steps, features]
-        target = torch.cat(targets, dim=1)
-        held = torch.arange(env.batch.n, device=obs.device) % 5 == 0
-        train_obs, train_target = (
-            obs[~held].reshape(-1, obs.shape[-1]),
-            target[~held].reshape(-1, 1),
-        )
-        test_obs, test_target = obs[held].reshape(-1, obs.shape[-1]), target[held].reshape(-1, 1)
+        whole = value_targets(torch.cat(batches, dim=1), net, fixed)  # [copies, steps]
+        obs, target = whole.get("critic_observation"), whole.get("value_target")
+        done = whole.get(("next", "done")).squeeze(-1)
+        steps = torch.arange(done.shape[1], device=done.device)
+        last_end = torch.where(done, steps, torch.full_like(steps, -1)).max(dim=1).values
+        finished = steps[None, :] <= last_end[:, None]  # [copies, steps]
+        held = (torch.arange(env.batch.n, device=obs.device) % 5 == 0)[:, None] & finished
+        train = ~held & finished
+        train_obs, train_target = obs[train], target[train].reshape(-1, 1)
+        test_obs, test_target = obs[held], target[held].reshape(-1, 1)
         critic = net.critic
         critic.norm.update(train_obs)
-        before = squared_error(critic, test_obs, test_target)
+        best = {"loss": squared_error(critic, test_obs, test_target), "epoch": 0}
+        before = best["loss"]
+        weights = copy.deepcopy(critic.net.state_dict())
+
+        def keep_best(epoch: int) -> None:
+            loss = squared_error(critic, test_obs, test_target)
+            if loss < best["loss"]:
+                best.update(loss=loss, epoch=epoch)
+                weights.update(copy.deepcopy(critic.net.state_dict()))
+
         fit(critic, critic.net.parameters(), train_obs, train_target, epochs=CRITIC_EPOCHS,
-            batch=CRITIC_BATCH, learning_rate=CRITIC_LEARNING_RATE, seed=context.seed)  # fmt: skip
+            batch=CRITIC_BATCH, learning_rate=CRITIC_LEARNING_RATE, seed=context.seed,
+            after_epoch=keep_best)  # fmt: skip
+        critic.net.load_state_dict(weights)
         return {
             "critic_steps": iterations * frames,
+            "critic_targets": int(finished.sum()),
             "critic_loss_before": before,
-            "critic_loss_after": squared_error(critic, test_obs, test_target),
+            "critic_loss_after": best["loss"],
+            "critic_epoch_kept": best["epoch"],
         }
