@@ -174,11 +174,11 @@ def test_rxr_ipt_completes_the_smoke_budget_on_pybullet(pybullet_smoke_run: Path
 def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     """On the tree's pairs, cloning keeps the epoch whose policy returned the most in closed
     loop from held-out demonstrated states, scoring the untrained actor and the check epochs
-    (ipt v5); after critic pre-training, the value loss on held-out copies' imitation
-    rollouts is lower, at the epoch kept (seed 0). The actor's normalisation comes from one batch of rollouts
-    (ipt v4), where the setpoints move: from the demonstrations (v3) the setpoint inputs'
-    variance was about 1e-6 or less (each state observed from itself as a start: all 0), untouched
-    it would be 1."""
+    (ipt v5), and pre-trains the critic only if it kept a cloned actor. Critic pre-training
+    itself lowers the value loss on held-out copies' rollouts (seed 0, at the epoch it
+    keeps). The actor's normalisation comes from one batch of rollouts (ipt v4), where the
+    setpoints move: from the demonstrations (v3) the setpoint inputs' variance was about 1e-6
+    or less (each state observed from itself as a start: all 0), untouched it would be 1."""
     budget = override(get_budget("smoke"), ["critic_steps=6144", "bc_epochs=200"])
     task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 2}, None)
     torch.manual_seed(0)  # as a run seeds torch before making its networks
@@ -188,8 +188,9 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
         config = PPOConfig()
         net = ActorCritic.create(batch.observation_space.shape[0], batch.critic_size, 15, config)
         context = PretrainContext(sim, task, "gait", env, net, config, budget, seed=0)
-        spec = get_registry().get("pretraining", "ipt")
-        figures = spec.load_factory()(context).run(context)
+        pretrainer = get_registry().get("pretraining", "ipt").load_factory()(context)
+        figures = pretrainer.run(context)
+        critic = pretrainer._pretrain_critic(context)
     finally:
         sim.close()
     assert figures["pairs"] >= 10
@@ -201,9 +202,10 @@ def test_imitation_pretraining_is_real(shared_cache: Path) -> None:
     assert list(checked) == ["0", "1", "2", "5", "10", "20", "50", "100", "200"], figures
     assert checked[str(figures["bc_epoch_kept"])] == max(checked.values()), figures
     assert len(set(checked.values())) > 1, figures  # cloning changed what the policy does
+    assert figures["critic_pretrained"] == (figures["bc_epoch_kept"] > 0), figures
     # the critic kept did better on held-out copies' returns than the one it started as
-    assert figures["critic_epoch_kept"] > 0, figures
-    assert figures["critic_loss_after"] < 0.9 * figures["critic_loss_before"], figures
+    assert critic["critic_epoch_kept"] > 0, critic
+    assert critic["critic_loss_after"] < 0.9 * critic["critic_loss_before"], critic
     assert figures["norm_steps"] == 8 * budget.rollout_steps
     setpoint_var = net.actor.norm.var[15:30]  # gait's q_setpoint - s0 inputs
     assert (setpoint_var > 1e-4).all() and (setpoint_var < 0.1).all(), setpoint_var

@@ -1,9 +1,10 @@
 """How well behaviour cloning predicts IPT's labels: for each window W, the demonstrations of
 the main job's tree (budget ``small``, gait, cube, MuJoCo; from the shared tree cache or grown
 once) with each path state observed from itself and its W - 1 nearest ancestors as an
-episode's start (``ipt`` option ``window``), cloned as ``ipt`` clones them (the run's actor,
-its normalisation from one batch of rollouts on the ``rxr_tree`` resets as in ipt v4,
-``bc_epochs`` epochs, early stopping on held-out states). Prints the pairs, the labels'
+episode's start (``ipt`` option ``window``), cloned as ipt v4 cloned them (the run's actor,
+its normalisation from one batch of rollouts on the ``rxr_tree`` resets, ``bc_epochs``
+epochs, the epoch of the lowest held-out MSE kept; ipt v5 keeps the epoch whose policy
+returns the most in closed loop instead: ``ipt_closed_loop.py``). Prints the pairs, the labels'
 variance and the held-out MSE before and after cloning: their ratio is how much of the
 labels' variance cloning predicts on states it did not see. First, the spread of the joint
 and setpoint inputs over the pairs (with window 1 the setpoint inputs are all 0: why ipt v4

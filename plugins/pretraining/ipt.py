@@ -15,10 +15,11 @@
    makes a policy that does better on states it did not see than the one it started from.
    The actor's observation normalisation is set first, from rollouts of the untrained
    policy on the training resets (the statistics PPO gives an actor after its first batch).
-3. Critic pre-training: rollouts of the imitation policy (``critic_steps`` environment steps,
-   paper: 2M) train the critic on lambda = 1 returns (bootstrapped only where a batch cuts an
-   episode), so PPO does not start from a random critic that would wash the imitation policy
-   out.
+3. Critic pre-training, when cloning kept an epoch after 0: rollouts of the imitation
+   policy (``critic_steps`` environment steps, paper: 2M) train the critic on lambda = 1
+   returns over each copy's whole trajectory, so PPO does not start from a random critic
+   that would wash the imitation policy out. With the untrained actor kept there is no
+   imitation policy to protect, and the critic is left as PPO would start it.
 
 It reports the actor's MSE on its training pairs and on the held-out pairs before and after
 cloning, the epoch kept and each checked epoch's closed-loop return (``bc_closed_loop``), the
@@ -417,7 +418,14 @@ class ImitationPretraining(Pretrainer):
         cloning = clone(context.net.actor, demos.observations, demos.labels,
                         epochs=context.budget.bc_epochs, seed=context.seed, states=demos.states,
                         closed_loop=closed_loop_return(context, demos))  # fmt: skip
-        critic = self._pretrain_critic(context)
+        # The critic is pre-trained to keep PPO's first updates from washing out the
+        # imitation policy (paper, after Alg. 3); with the untrained actor kept there is
+        # none to protect, and a critic pre-trained on its rollouts cost the main job 8.8
+        # (docs/learning.md rows AE), so PPO starts from the untrained critic as without IPT.
+        if cloning["bc_epoch_kept"] > 0:
+            critic = self._pretrain_critic(context)
+        else:
+            critic = {"critic_steps": 0, "critic_pretrained": False}
         return {
             "pairs": len(demos.observations),
             "states": len(demos.starts),
@@ -481,6 +489,7 @@ class ImitationPretraining(Pretrainer):
             after_epoch=keep_best)  # fmt: skip
         critic.net.load_state_dict(weights)
         return {
+            "critic_pretrained": True,
             "critic_steps": iterations * frames,
             "critic_targets": int(finished.sum()),
             "critic_loss_before": before,
