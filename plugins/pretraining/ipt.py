@@ -27,12 +27,15 @@ floor (the lowest MSE any policy can reach on the pairs), and the critic's value
 held-out batch of imitation rollouts before and after.
 
 Version 5: the epoch is chosen by the closed-loop return on held-out states, not by the
-held-out MSE. On the main job's tree (small v5, cube, seed 0) the held-out MSE barely moves
-(0.2152 at epoch 0, 0.2124 at its lowest, epoch 20), while in closed loop every epoch checked
-is far worse than the untrained actor: from 32 training resets +26.6 (drop 0.00) at epoch 0,
-+10.7 (0.19) after one epoch, -21.3 (0.59) after 50, and v4 kept epoch 94
-(``docs/measurements/ipt_closed_loop.py``). What cloning learns of these labels is about
-their mean, a drift of the setpoints that a deterministic policy applies at every step.
+held-out MSE, and the critic is pre-trained only for a cloned actor, on Monte Carlo returns
+over whole trajectories. On the main job's tree (small v5, cube, seed 0) the held-out MSE
+barely moves (0.2152 at epoch 0, 0.2111 at v4's epoch 94), while in closed loop every
+epoch checked is far worse than the untrained actor: +30.6 from the 32 held-out states at
+epoch 0, +10.7 after one epoch, -21.0 after 50 (``pretraining.json``, ``bc_closed_loop``;
+from training resets and the evaluation set alike, ``docs/measurements/ipt_closed_loop.py``).
+What cloning learns of these labels is about their mean, a drift of the setpoints that a
+deterministic policy applies at every step. A critic pre-trained on the untrained actor's
+rollouts then cost the run 8.8 on the evaluation set (+5.15 against +13.93 without it).
 
 Version 4: the actor's observation normalisation comes from one PPO batch of the untrained
 policy's rollouts on the training resets (:func:`observe_rollouts`), not from the
