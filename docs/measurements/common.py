@@ -35,6 +35,18 @@ def training_source(sim, **changes):
     return spec.load_factory()(sim, "gait", seed=0, **{**options, **changes})
 
 
+def ipt_parts():
+    """The main job's gait task, a one-thread MuJoCo cube and its ``rxr_tree`` training
+    resets (budget ``small``, seed 0), built as a run builds them for IPT."""
+    from rxr_bench.envs import build_parts
+    from rxr_bench_plugins.reset_sources.tree_source import TreeResets
+
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
+    sizes = reset_source_sizes(get_budget("small"))
+    declared = ("nodes", "reset_nodes", "kmax", "batch", "alpha")
+    return task, sim, TreeResets(sim, "gait", seed=0, **{k: sizes[k] for k in declared})
+
+
 def hold(observations: np.ndarray) -> np.ndarray:
     return np.zeros((len(observations), 15), dtype=np.float32)
 

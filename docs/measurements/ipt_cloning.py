@@ -20,23 +20,20 @@ import time
 
 import numpy as np
 import torch
+from common import ipt_parts
 
-from rxr_bench.budgets import get_budget, reset_source_sizes
-from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.budgets import get_budget
+from rxr_bench.envs import EpisodeBatch
 from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.pretraining import PretrainContext
 from rxr_bench.training.ppo import ActorCritic
 from rxr_bench.training.ppo_config import PPOConfig
 from rxr_bench_plugins.pretraining.ipt import clone, demonstrations, observe_rollouts
-from rxr_bench_plugins.reset_sources.tree_source import TreeResets
 
 
 def main(windows: list[int]) -> None:
-    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
+    task, sim, source = ipt_parts()
     config, budget = PPOConfig(), get_budget("small")
-    sizes = reset_source_sizes(budget)
-    declared = ("nodes", "reset_nodes", "kmax", "batch", "alpha")
-    source = TreeResets(sim, "gait", seed=0, **{k: sizes[k] for k in declared})  # as a run
     try:
         for window in windows:
             torch.manual_seed(0)  # as a run seeds torch before making its networks

@@ -15,9 +15,10 @@ import sys
 
 import numpy as np
 import torch
+from common import ipt_parts
 
-from rxr_bench.budgets import get_budget, reset_source_sizes
-from rxr_bench.envs import EpisodeBatch, build_parts
+from rxr_bench.budgets import get_budget
+from rxr_bench.envs import EpisodeBatch
 from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.evaluation.evalset import EvalSet, build_eval_set
 from rxr_bench.pretraining import PretrainContext
@@ -25,17 +26,13 @@ from rxr_bench.protocols import EpisodePlan, run_episodes
 from rxr_bench.training.ppo import ActorCritic, deterministic
 from rxr_bench.training.ppo_config import PPOConfig
 from rxr_bench_plugins.pretraining import ipt
-from rxr_bench_plugins.reset_sources.tree_source import TreeResets
 
 TRAINING_STATES = 32
 
 
 def main(epochs: list[int]) -> None:
-    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
+    task, sim, source = ipt_parts()
     config, budget = PPOConfig(), get_budget("small")
-    sizes = reset_source_sizes(budget)
-    declared = ("nodes", "reset_nodes", "kmax", "batch", "alpha")
-    source = TreeResets(sim, "gait", seed=0, **{k: sizes[k] for k in declared})  # as a run
     try:
         evaluation = build_eval_set(sim, task, "cube", budget, progress=True)
         rng = np.random.default_rng(0)
