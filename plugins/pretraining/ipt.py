@@ -35,7 +35,8 @@ epoch 0, +10.7 after one epoch, -21.0 after 50 (``pretraining.json``, ``bc_close
 from training resets and the evaluation set alike, ``docs/measurements/ipt_closed_loop.py``).
 What cloning learns of these labels is about their mean, a drift of the setpoints that a
 deterministic policy applies at every step. A critic pre-trained on the untrained actor's
-rollouts then cost the run 8.8 on the evaluation set (+5.15 against +13.93 without it).
+rollouts then changed the evaluation return by -8.8 / +3.8 / -0.3 on seeds 0 / 1 / 2 (mean
+-1.8; seed 0: +5.15 with it, +13.93 without; docs/learning.md rows AE).
 
 Version 4: the actor's observation normalisation comes from one PPO batch of the untrained
 policy's rollouts on the training resets (:func:`observe_rollouts`), not from the
@@ -423,8 +424,9 @@ class ImitationPretraining(Pretrainer):
                         closed_loop=closed_loop_return(context, demos))  # fmt: skip
         # The critic is pre-trained to keep PPO's first updates from washing out the
         # imitation policy (paper, after Alg. 3); with the untrained actor kept there is
-        # none to protect, and a critic pre-trained on its rollouts cost the main job 8.8
-        # (docs/learning.md rows AE), so PPO starts from the untrained critic as without IPT.
+        # none to protect, and a critic pre-trained on its rollouts cost the main job 1.8 on
+        # average over three seeds, 8.8 on seed 0 (docs/learning.md rows AE), so PPO starts
+        # from the untrained critic as without IPT.
         if cloning["bc_epoch_kept"] > 0:
             critic = self._pretrain_critic(context)
         else:
