@@ -77,7 +77,6 @@ from rxr_bench.errors import UsageError
 from rxr_bench.evaluation.evalset import EvalSet
 from rxr_bench.pretraining import PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
-from rxr_bench.protocols import EpisodePlan, run_episodes
 from rxr_bench.task import ACTION_SCALE
 from rxr_bench.training.ppo import (
     LEARNING_THREADS,
@@ -87,6 +86,7 @@ from rxr_bench.training.ppo import (
     torch_threads,
     value_targets,
 )
+from rxr_bench.training.validation import Validator
 from rxr_bench.tree.forest import grow_forest
 from rxr_bench.tree.grrt import Tree, TreeParams
 from rxr_bench.tree.paths import PathSet
@@ -262,6 +262,24 @@ def _split(pairs: int, seed: int, states: np.ndarray | None) -> tuple[np.ndarray
     return held, (rest if len(rest) else held)
 
 
+class BestEpoch:
+    """Early stopping's memory: the weights of ``net`` at the epoch that scored highest so
+    far (epoch 0: as given; the earliest on a tie)."""
+
+    def __init__(self, net: torch.nn.Module, score: float) -> None:
+        self.net, self.score, self.epoch = net, score, 0
+        self.weights = copy.deepcopy(net.state_dict())
+
+    def offer(self, epoch: int, score: float) -> None:
+        """Keep the weights as they stand if ``score`` beats the best so far."""
+        if score > self.score:
+            self.score, self.epoch = score, epoch
+            self.weights = copy.deepcopy(self.net.state_dict())
+
+    def restore(self) -> None:
+        self.net.load_state_dict(self.weights)
+
+
 CHECK_EPOCHS = (0, 1, 2, 5, 10, 20, 50, 100, 200, 500, 1000)
 """The cloning epochs whose actor a closed-loop check scores (up to the budget's
 ``bc_epochs``, which is always scored): every epoch's would cost an evaluation each, and the
@@ -302,39 +320,31 @@ def clone(
     held_obs, held_target = obs[held], target[held]
     train_before = squared_error(actor.mean_action, train_obs, train_target)
     held_before = squared_error(actor.mean_action, held_obs, held_target)
-    checked: dict[int, float] = {}
 
     def score() -> float:
         if closed_loop is None:
             return -squared_error(actor.mean_action, held_obs, held_target)
         return closed_loop(held_states)
 
-    best = {"score": score(), "epoch": 0, "heldout": held_before}
-    checked[0] = best["score"]
-    weights = copy.deepcopy(actor.net.state_dict())
+    best = BestEpoch(actor.net, score())
+    checked = {0: best.score}
     scored = set(check_epochs(epochs)) if closed_loop is not None else None
 
     def keep_best(epoch: int) -> None:
-        if scored is not None and epoch not in scored:
-            return
-        value = score()
-        if scored is not None:
-            checked[epoch] = value
-        if value > best["score"]:
-            error = squared_error(actor.mean_action, held_obs, held_target)
-            best.update(score=value, epoch=epoch, heldout=error)
-            weights.update(copy.deepcopy(actor.net.state_dict()))
+        if scored is None or epoch in scored:
+            checked[epoch] = score()
+            best.offer(epoch, checked[epoch])
 
     fit(actor.mean_action, actor.net.parameters(), train_obs, train_target, epochs=epochs,
         batch=BC_BATCH, learning_rate=BC_LEARNING_RATE, seed=seed,
         after_epoch=keep_best)  # fmt: skip
-    actor.net.load_state_dict(weights)
+    best.restore()
     figures: dict[str, Any] = {
         "bc_mse_before": train_before,
         "bc_mse_after": squared_error(actor.mean_action, train_obs, train_target),
         "bc_heldout_before": held_before,
-        "bc_heldout_after": best["heldout"],
-        "bc_epoch_kept": best["epoch"],
+        "bc_heldout_after": squared_error(actor.mean_action, held_obs, held_target),
+        "bc_epoch_kept": best.epoch,
         "bc_heldout_pairs": len(held),
     }
     if closed_loop is not None:
@@ -352,23 +362,16 @@ def closed_loop_return(
     cloning never saw: a label fitted there is worth keeping only if the policy it makes
     keeps the object and the reward better than the actor it started from."""
     policy = deterministic(context.net)
-    chosen: dict[str, EvalSet] = {}
 
     def score(held_states: np.ndarray) -> float:
-        if "set" not in chosen:
-            rng = np.random.default_rng(context.seed)
-            pick = np.sort(rng.choice(held_states, min(count, len(held_states)), replace=False))
-            chosen["set"] = EvalSet(
-                task=context.task_name, object=context.sim.geometry.name,
-                simulator=context.sim.name, states=demos.starts[pick], goals=demos.goals[pick],
-                tree_key="ipt-held-out", tree_nodes=len(demos.starts),
-            )  # fmt: skip
-        gravity = context.sim.params.gravity
-        try:
-            records = run_episodes(policy, context.task, context.sim, chosen["set"], EpisodePlan())
-        finally:
-            context.sim.set_gravity(gravity)
-        return float(np.mean(records.returns))
+        rng = np.random.default_rng(context.seed)
+        pick = np.sort(rng.choice(held_states, min(count, len(held_states)), replace=False))
+        starts = EvalSet(
+            task=context.task_name, object=context.sim.geometry.name,
+            simulator=context.sim.name, states=demos.starts[pick], goals=demos.goals[pick],
+            tree_key="ipt-held-out", tree_nodes=len(demos.starts),
+        )  # fmt: skip
+        return Validator(context.task, context.sim, starts)(policy, 0)["mean_return"]
 
     return score
 
@@ -479,25 +482,21 @@ class ImitationPretraining(Pretrainer):
         test_obs, test_target = obs[held], target[held].reshape(-1, 1)
         critic = net.critic
         critic.norm.update(train_obs)
-        best = {"loss": squared_error(critic, test_obs, test_target), "epoch": 0}
-        before = best["loss"]
-        weights = copy.deepcopy(critic.net.state_dict())
+        before = squared_error(critic, test_obs, test_target)
+        best = BestEpoch(critic.net, -before)
 
         def keep_best(epoch: int) -> None:
-            loss = squared_error(critic, test_obs, test_target)
-            if loss < best["loss"]:
-                best.update(loss=loss, epoch=epoch)
-                weights.update(copy.deepcopy(critic.net.state_dict()))
+            best.offer(epoch, -squared_error(critic, test_obs, test_target))
 
         fit(critic, critic.net.parameters(), train_obs, train_target, epochs=CRITIC_EPOCHS,
             batch=CRITIC_BATCH, learning_rate=CRITIC_LEARNING_RATE, seed=context.seed,
             after_epoch=keep_best)  # fmt: skip
-        critic.net.load_state_dict(weights)
+        best.restore()
         return {
             "critic_pretrained": True,
             "critic_steps": iterations * frames,
             "critic_targets": int(finished.sum()),
             "critic_loss_before": before,
-            "critic_loss_after": best["loss"],
-            "critic_epoch_kept": best["epoch"],
+            "critic_loss_after": squared_error(critic, test_obs, test_target),
+            "critic_epoch_kept": best.epoch,
         }
