@@ -22,9 +22,9 @@ from rxr_bench.envs import EpisodeBatch
 from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.evaluation.evalset import EvalSet, build_eval_set
 from rxr_bench.pretraining import PretrainContext
-from rxr_bench.protocols import EpisodePlan, run_episodes
 from rxr_bench.training.ppo import ActorCritic, deterministic
 from rxr_bench.training.ppo_config import PPOConfig
+from rxr_bench.training.validation import Validator
 from rxr_bench_plugins.pretraining import ipt
 
 TRAINING_STATES = 32
@@ -62,10 +62,8 @@ def main(epochs: list[int]) -> None:
             line = [f"epoch {epoch:4d}: held-out MSE {error:.4f}"]
             line.append(f"v5 check {check(held_states):+7.2f}")
             for name, states_set in (("training", training), ("evaluation", evaluation)):
-                records = run_episodes(policy, task, sim, states_set, EpisodePlan())
-                line.append(
-                    f"{name} {np.mean(records.returns):+7.2f} / drop {np.mean(records.dropped):.2f}"
-                )
+                row = Validator(task, sim, states_set)(policy, 0)
+                line.append(f"{name} {row['mean_return']:+7.2f} / drop {row['drop_rate']:.2f}")
             print(", ".join(line), flush=True)
 
         if 0 in epochs:
