@@ -4,7 +4,8 @@
 # job's), MuJoCo, as one sweep (two runs at a time, one simulator thread each) on a 2-core
 # machine, then every run on the sim and sim2real hardware targets: three to four hours (the
 # 24 training runs took 8-13 min each when not interrupted, two at a time, plus the trees;
-# the 72 target evaluations 9 min). Interrupt it
+# the 72 target evaluations 9 min; on the faster 2-core machine of December 24, 2 h 13 min in
+# all). Interrupt it
 # at any time and run it again: complete runs are kept, interrupted ones resume from their
 # last checkpoint. RUNS may name another folder (e.g. one outside the work tree).
 #
