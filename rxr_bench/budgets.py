@@ -45,10 +45,11 @@ eight of 500 nodes for ``small`` and ``medium``, four of 500 for ``mini``, two o
 ``smoke``; evaluation set v3). The eight evaluation trees and their checks add about 3.5
 minutes to a run from an empty cache. 5 (``small``): the training trees (the ``rxr_tree``
 resets and IPT's demonstrations) grow with a third of the paper's action noise,
-``tree_alpha`` 0.05 (was 0.15; every other budget keeps 0.15, ``medium`` not yet measured
-at 0.05). The evaluation set is unchanged (its trees keep 0.15), so version 5's figures are
-on version 4's states, and the states a run is evaluated on come from trees grown unlike
-the one it trained on. No budget validates during training by default
+``tree_alpha`` 0.05 (was 0.15). The evaluation set is unchanged (its trees keep 0.15), so
+version 5's figures are on version 4's states, and the states a run is evaluated on come
+from trees grown unlike the one it trained on. 3 (``medium``): its training trees grow at
+0.05 as ``small`` v5's do, so the two budgets differ only in compute (``mini`` and
+``paper`` keep 0.15). No budget validates during training by default
 (``validation_states``, ``validation_every``; :mod:`rxr_bench.training.validation`): ``--set``
 turns it on.
 """
@@ -111,11 +112,11 @@ class Budget:
     """G-RRT action noise (rad): the standard deviation of each joint's setpoint change on a
     tree edge, for the training trees (the ``rxr_tree`` source's ``alpha`` and IPT's
     demonstrations) but not the evaluation trees, which stay the evaluation set's (0.15).
-    The paper's 0.15 by default; ``small`` (version 5) grows its training trees at 0.05,
-    whose edges a policy can follow within its action limit (0.15 rad per step): 3 % of
-    their path edges move a setpoint by more than one full action, against 98 % at 0.15,
-    and rxr_ipt and rxr trained on them keep the evaluation states better than holding
-    still, where at 0.15 they did not (docs/learning.md, "A tree a policy can follow",
+    The paper's 0.15 by default; ``small`` (version 5) and ``medium`` (version 3) grow their
+    training trees at 0.05, whose edges a policy can follow within its action limit (0.15 rad
+    per step): 3 % of their path edges move a setpoint by more than one full action, against
+    98 % at 0.15, and rxr_ipt and rxr trained on them keep the evaluation states better than
+    holding still, where at 0.15 they did not (docs/learning.md, "A tree a policy can follow",
     rows AC1-AC6)."""
     trial_seconds: int = 60
     """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
@@ -145,10 +146,10 @@ BUDGETS: dict[str, Budget] = {
         gc_anneal_steps=200_000, sgs_pool=256, eval_tree_count=8, tree_alpha=0.05,
     ),
     "medium": Budget(
-        name="medium", version="2", tree_nodes=10_000, reset_nodes=6000, kmax=16,
+        name="medium", version="3", tree_nodes=10_000, reset_nodes=6000, kmax=16,
         train_steps=4_000_000, num_envs=16, rollout_steps=128, ppo_epochs=4, minibatch=1024,
         bc_epochs=200, critic_steps=100_000, eval_episodes=32, eval_tree_nodes=4000, seeds=3,
-        gc_anneal_steps=2_000_000, sgs_pool=1024, eval_tree_count=8,
+        gc_anneal_steps=2_000_000, sgs_pool=1024, eval_tree_count=8, tree_alpha=0.05,
     ),
     "paper": Budget(
         name="paper", version="2", tree_nodes=100_000, reset_nodes=20_000, kmax=16,

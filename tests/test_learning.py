@@ -552,7 +552,8 @@ def test_tree_alpha_override_is_a_float_that_sizes_the_training_trees() -> None:
     budget = override(get_budget("smoke"), ["tree_alpha=0.05"])
     assert budget.name == "smoke+custom" and budget.tree_alpha == 0.05
     assert reset_source_sizes(budget)["alpha"] == 0.05
-    assert reset_source_sizes(get_budget("medium"))["alpha"] == 0.15  # the paper's
+    assert reset_source_sizes(get_budget("paper"))["alpha"] == 0.15  # the paper's
+    assert reset_source_sizes(get_budget("medium"))["alpha"] == 0.05  # medium v3's
     assert reset_source_sizes(get_budget("small"))["alpha"] == 0.05  # small v5's
     for bad in ("0", "-0.1", "nan", "inf", "abc"):
         with pytest.raises(UsageError, match=r"'tree_alpha' (must be positive|expects a number)"):
