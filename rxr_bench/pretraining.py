@@ -3,6 +3,13 @@
 A pretraining plugin's factory is called as ``factory(context, **options)`` and returns a
 :class:`Pretrainer`, whose :meth:`Pretrainer.run` changes ``context.net`` in place and
 returns the figures it measured (stored in the run directory).
+
+A scheme may find that nothing it produced beats the networks it was given (IPT's
+closed-loop check keeping the untrained actor). It then returns ``{KEPT_NOTHING: True,
+...}`` and the harness undoes everything it did (the networks, the training environment's
+episodes, random streams and reset source), so PPO trains exactly as the same method
+without pre-training: the method's figures are then the figures without it, not the same
+training run from random streams the pre-training moved on.
 """
 
 from __future__ import annotations
@@ -31,7 +38,13 @@ class PretrainContext:
     progress: bool = False
 
 
+KEPT_NOTHING = "kept_nothing"
+"""Key of :meth:`Pretrainer.run`'s figures: True when the networks it was given are kept
+(the harness then restores the state from before pre-training)."""
+
+
 class Pretrainer(ABC):
     @abstractmethod
     def run(self, context: PretrainContext) -> dict[str, Any]:
-        """Pre-train ``context.net`` in place; return measured figures."""
+        """Pre-train ``context.net`` in place; return measured figures (with
+        ``KEPT_NOTHING: True`` when it keeps the networks it was given)."""

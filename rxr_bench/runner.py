@@ -20,6 +20,7 @@ its last iteration with no lost or duplicated rows, and reaches the same end.
 from __future__ import annotations
 
 import contextlib
+import copy
 import csv
 import fcntl
 import inspect
@@ -49,7 +50,7 @@ from rxr_bench.errors import RxrBenchError, UsageError
 from rxr_bench.evaluation.evalset import VALIDATION, build_eval_set
 from rxr_bench.evaluation.reference import Policy, reference_policy
 from rxr_bench.plugins import get_registry
-from rxr_bench.pretraining import PretrainContext, Pretrainer
+from rxr_bench.pretraining import KEPT_NOTHING, PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
 from rxr_bench.protocols import evaluate_protocols, load_protocols
 from rxr_bench.recording import Recorder
@@ -117,6 +118,29 @@ def default_run_dir(request: RunRequest, budget: Budget) -> Path:
 def _options_for(spec_defaults: dict[str, Any], wanted: dict[str, Any]) -> dict[str, Any]:
     """Budget-sized options, only those the component declares."""
     return {k: v for k, v in wanted.items() if k in spec_defaults}
+
+
+def pretrain(pretrainer: Pretrainer, context: PretrainContext) -> dict[str, Any]:
+    """Run ``pretrainer`` and return its figures; when it kept nothing
+    (:data:`~rxr_bench.pretraining.KEPT_NOTHING`), put the networks, the training
+    environment and torch's random streams back as they were before it, so that training
+    goes on exactly as the method without pre-training does."""
+    device = torch.device(context.env.device)
+    on_cuda = device.type == "cuda"
+    before = {
+        "net": copy.deepcopy(context.net.state_dict()),
+        "env": copy.deepcopy(context.env.state_dict()),
+        "torch_rng": torch.get_rng_state(),
+        "device_rng": torch.cuda.get_rng_state(device) if on_cuda else None,
+    }
+    figures = pretrainer.run(context)
+    if figures.get(KEPT_NOTHING):
+        context.net.load_state_dict(before["net"])
+        context.env.load_state_dict(before["env"], continue_episodes=False)
+        torch.set_rng_state(before["torch_rng"])
+        if on_cuda:
+            torch.cuda.set_rng_state(before["device_rng"], device)
+    return figures
 
 
 def build_reset_source(resolved: ResolvedRun, sim, budget: Budget, seed: int, progress: bool):
@@ -400,7 +424,7 @@ class Run:
                         f"pretraining '{resolved.pretraining.spec.name}' factory returned "
                         f"{type(pretrainer).__name__}"
                     )
-                write_json(self.directory / "pretraining.json", pretrainer.run(context))
+                write_json(self.directory / "pretraining.json", pretrain(pretrainer, context))
                 trainer.save()  # step 0: a resume never repeats pre-training
             else:
                 trainer.save()

@@ -17,16 +17,18 @@ import numpy as np
 import pytest
 import torch
 
+from rxr_bench import hookimpl
 from rxr_bench.budgets import Budget, get_budget, override
 from rxr_bench.envs import EpisodeBatch, build_parts
 from rxr_bench.envs.torch_env import RxrTorchEnv
 from rxr_bench.errors import UsageError
-from rxr_bench.plugins import get_registry
-from rxr_bench.pretraining import PretrainContext
+from rxr_bench.plugins import build_registry, get_registry
+from rxr_bench.pretraining import KEPT_NOTHING, PretrainContext, Pretrainer
 from rxr_bench.resolve import RunRequest, resolve_run
 from rxr_bench.runner import Run
+from rxr_bench.specs import MethodSpec, PretrainingSpec
 from rxr_bench.training.ppo import ActorCritic, GaussianActor, PPOConfig, PPOTrainer
-from tests.conftest import PYBULLET_SMOKE, SCRIPTS, CliRunner
+from tests.conftest import PYBULLET_SMOKE, SCRIPTS, CliRunner, plugin_module
 
 METHODS = ["rxr", "rxr_ipt", "sgs", "er", "fi", "fi_ipt", "gc"]
 VALIDATES = ["--set", "validation_states=4", "--set", "validation_every=2048"]
@@ -97,8 +99,9 @@ def test_every_method_completes_the_smoke_budget_on_mujoco(
     assert json.loads((run.directory / "environment.json").read_text()) == trained_on
     if method.endswith("ipt"):
         figures = json.loads((run.directory / "pretraining.json").read_text())
-        checked = figures["bc_closed_loop"]  # ipt v5: the epoch kept returned the most
+        checked = figures["bc_closed_loop"]  # ipt v5 on: the epoch kept returned the most
         assert checked[str(figures["bc_epoch_kept"])] == max(checked.values())
+        assert figures[KEPT_NOTHING] == (figures["bc_epoch_kept"] == 0)  # ipt v6
         assert Path(figures["tree_path"]).exists()
 
 
@@ -573,3 +576,69 @@ def test_a_third_party_method_runs_end_to_end(
     assert config["components"]["reset_source"]["plugin"]["distribution"] == (
         "rxr-bench-example-plugin"
     )
+
+
+class _MovesEverything(Pretrainer):
+    """Pre-training that changes everything it can reach (the env's episodes and random
+    streams through a PPO batch of rollouts, torch's stream, the actor's weights and input
+    normalisation) and reports whether it kept what it made."""
+
+    kept_nothing = True
+
+    def __init__(self, context: PretrainContext) -> None:
+        del context
+
+    def run(self, context: PretrainContext) -> dict[str, object]:
+        frames = context.env.batch.n * context.budget.rollout_steps
+        collector = context.net.collector(context.env, frames, frames)
+        try:
+            for batch in collector:
+                context.net.actor.update_norm(batch.get("observation"))
+        finally:
+            collector.shutdown()
+        with torch.no_grad():
+            for parameter in context.net.actor.parameters():
+                parameter.add_(0.1 * torch.randn_like(parameter))
+        return {KEPT_NOTHING: self.kept_nothing, "frames": frames}
+
+
+class _KeepsWhatItMade(_MovesEverything):
+    kept_nothing = False
+
+
+def test_pretraining_that_keeps_nothing_trains_exactly_as_without_it(
+    shared_cache: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A method whose pre-training reports KEPT_NOTHING trains and evaluates number for
+    number as the same reset source without pre-training (rxr_ipt when IPT keeps the
+    untrained actor is rxr); the same side effects kept (the control) change the run."""
+
+    def register_pretraining(register) -> None:
+        for name, factory in (("moves", "_MovesEverything"), ("keeps", "_KeepsWhatItMade")):
+            register(PretrainingSpec(name=name, description="test", version="1",
+                                     factory=f"tests.test_learning:{factory}"))  # fmt: skip
+
+    def register_methods(register) -> None:
+        for name in ("moves", "keeps"):
+            register(MethodSpec(name=f"rxr_{name}", description="test",
+                                reset_source="rxr_tree", pretraining=name))  # fmt: skip
+
+    registry = build_registry(modules=[plugin_module(
+        "restoretest", register_pretraining=hookimpl(register_pretraining),
+        register_methods=hookimpl(register_methods))], strict=True)  # fmt: skip
+    monkeypatch.setattr("rxr_bench.plugins._registry", registry)  # what the runner resolves in
+    budget = override(get_budget("smoke"), ["train_steps=1024"])
+
+    def run(method: str) -> tuple[list[str], dict]:
+        request = RunRequest(method=method, task="gait", object="cube")
+        directory = tmp_path / method
+        Run.create(resolve_run(registry, request), budget, directory, progress=False,
+                   log=False).execute()  # fmt: skip
+        rows = csv.reader((directory / "curve.csv").open())
+        curve = [",".join(row[:1] + row[2:]) for row in rows]
+        returns = json.loads((directory / "evaluation.json").read_text())["protocols"]["returns"]
+        return curve, returns["per_episode"]
+
+    plain = run("rxr")
+    assert run("rxr_moves") == plain  # wall time (column 2) aside
+    assert run("rxr_keeps") != plain

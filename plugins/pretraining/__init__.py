@@ -15,7 +15,7 @@ def register_pretraining(register: Callable[[PretrainingSpec], None]) -> None:
             name="ipt",
             description="Imitation pre-training: BC on tree paths, then critic pre-training",
             factory="rxr_bench_plugins.pretraining.ipt:ImitationPretraining",
-            version="5",
+            version="6",
             options=(
                 Option("beta", float, 2.0, "action label scale (paper: 2)"),
                 Option(

@@ -15,6 +15,8 @@
    makes a policy that does better on states it did not see than the one it started from.
    The actor's observation normalisation is set first, from rollouts of the untrained
    policy on the training resets (the statistics PPO gives an actor after its first batch).
+   When the actor kept is the untrained one, pre-training keeps nothing and the run trains
+   as ``rxr`` does (version 6, below).
 3. Critic pre-training, when cloning kept an epoch after 0: rollouts of the imitation
    policy (``critic_steps`` environment steps, paper: 2M) train the critic on lambda = 1
    returns over each copy's whole trajectory, so PPO does not start from a random critic
@@ -25,6 +27,15 @@ It reports the actor's MSE on its training pairs and on the held-out pairs befor
 cloning, the epoch kept and each checked epoch's closed-loop return (``bc_closed_loop``), the
 floor (the lowest MSE any policy can reach on the pairs), and the critic's value loss on a
 held-out batch of imitation rollouts before and after.
+
+Version 6: when the closed-loop check keeps the untrained actor, the scheme says so
+(:data:`~rxr_bench.pretraining.KEPT_NOTHING`) and the harness puts back what its rollouts
+changed (the actor's normalisation, the training environment's episodes, random streams and
+reset source), so PPO trains number for number as ``rxr`` does. Before it, an rxr_ipt run
+that kept nothing still differed from rxr in the state its rollouts left those in, and its
+seeds returned +13.93 / +9.97 / +5.84 on the cube's evaluation set against rxr's +17.16 /
++15.39 / +15.79 (docs/learning.md rows AE5-AE8): a difference the method comparison read
+as IPT's, from pre-training that had kept nothing.
 
 Version 5: the epoch is chosen by the closed-loop return on held-out states, not by the
 held-out MSE, and the critic is pre-trained only for a cloned actor, on Monte Carlo returns
@@ -75,7 +86,7 @@ import torch
 
 from rxr_bench.errors import UsageError
 from rxr_bench.evaluation.evalset import EvalSet
-from rxr_bench.pretraining import PretrainContext, Pretrainer
+from rxr_bench.pretraining import KEPT_NOTHING, PretrainContext, Pretrainer
 from rxr_bench.progress import Progress
 from rxr_bench.task import ACTION_SCALE
 from rxr_bench.training.ppo import (
@@ -435,6 +446,9 @@ class ImitationPretraining(Pretrainer):
         else:
             critic = {"critic_steps": 0, "critic_pretrained": False}
         return {
+            # The untrained actor kept: the harness undoes the rollouts and the
+            # normalisation they set, and PPO trains as rxr's does (ipt v6).
+            KEPT_NOTHING: cloning["bc_epoch_kept"] == 0,
             "pairs": len(demos.observations),
             "states": len(demos.starts),
             "distinct_observations": len({o.tobytes() for o in demos.observations}),
