@@ -120,26 +120,17 @@ def _options_for(spec_defaults: dict[str, Any], wanted: dict[str, Any]) -> dict[
     return {k: v for k, v in wanted.items() if k in spec_defaults}
 
 
-def pretrain(pretrainer: Pretrainer, context: PretrainContext) -> dict[str, Any]:
+def pretrain(
+    pretrainer: Pretrainer, context: PretrainContext, trainer: PPOTrainer
+) -> dict[str, Any]:
     """Run ``pretrainer`` and return its figures; when it kept nothing
-    (:data:`~rxr_bench.pretraining.KEPT_NOTHING`), put the networks, the training
-    environment and torch's random streams back as they were before it, so that training
-    goes on exactly as the method without pre-training does."""
-    device = torch.device(context.env.device)
-    on_cuda = device.type == "cuda"
-    before = {
-        "net": copy.deepcopy(context.net.state_dict()),
-        "env": copy.deepcopy(context.env.state_dict()),
-        "torch_rng": torch.get_rng_state(),
-        "device_rng": torch.cuda.get_rng_state(device) if on_cuda else None,
-    }
+    (:data:`~rxr_bench.pretraining.KEPT_NOTHING`), put ``trainer`` back in the state it was
+    in before (networks, environment, random streams: what a checkpoint restores), so that
+    training goes on exactly as the method without pre-training does."""
+    before = copy.deepcopy(trainer.state_dict())
     figures = pretrainer.run(context)
     if figures.get(KEPT_NOTHING):
-        context.net.load_state_dict(before["net"])
-        context.env.load_state_dict(before["env"], continue_episodes=False)
-        torch.set_rng_state(before["torch_rng"])
-        if on_cuda:
-            torch.cuda.set_rng_state(before["device_rng"], device)
+        trainer.load_state_dict(before)
     return figures
 
 
@@ -424,7 +415,8 @@ class Run:
                         f"pretraining '{resolved.pretraining.spec.name}' factory returned "
                         f"{type(pretrainer).__name__}"
                     )
-                write_json(self.directory / "pretraining.json", pretrain(pretrainer, context))
+                figures = pretrain(pretrainer, context, trainer)
+                write_json(self.directory / "pretraining.json", figures)
                 trainer.save()  # step 0: a resume never repeats pre-training
             else:
                 trainer.save()

@@ -437,33 +437,28 @@ class PPOTrainer:
         """The weights with the best validation score so far: ``steps``, ``net``, ``row``."""
 
     # -- checkpoints ---------------------------------------------------------------------
-    def save(self) -> None:
-        atomic_torch_save(
-            {
-                "net": self.net.state_dict(),
-                "optimizer": self.optimizer.state_dict(),
-                "steps": self.steps,
-                "wall_time": self.wall_time(),
-                "curve": self.curve,
-                "validation": self.validation,
-                "best": self.best,
-                "config": asdict(self.config),
-                # Everything else the next iteration depends on, so that a resumed run is
-                # the uninterrupted one, number for number:
-                "torch_rng": torch.get_rng_state(),
-                "device_rng": self._device_rng(),
-                "env": to_tensors(self.env.state_dict()),
-                "tracker": to_tensors(
-                    {"returns": self.tracker.returns, "lengths": self.tracker.lengths}
-                ),
-            },
-            self.checkpoint,
-        )
+    def state_dict(self) -> dict[str, Any]:
+        """Everything the next iteration depends on, so that a run restored from it (a
+        checkpoint's contents) is the uninterrupted one, number for number."""
+        return {
+            "net": self.net.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "steps": self.steps,
+            "wall_time": self.wall_time(),
+            "curve": self.curve,
+            "validation": self.validation,
+            "best": self.best,
+            "config": asdict(self.config),
+            "torch_rng": torch.get_rng_state(),
+            "device_rng": self._device_rng(),
+            "env": to_tensors(self.env.state_dict()),
+            "tracker": to_tensors(
+                {"returns": self.tracker.returns, "lengths": self.tracker.lengths}
+            ),
+        }
 
-    def load(self) -> None:
-        """Continue from the checkpoint exactly (a damaged one is a
-        :class:`~rxr_bench.training.checkpoints.CheckpointError`)."""
-        state = read_checkpoint(self.checkpoint, resume=True)
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Go on from ``state`` (:meth:`state_dict`) exactly."""
         self.net.load_state_dict(state["net"])
         self.optimizer.load_state_dict(state["optimizer"])
         self.steps = int(state["steps"])
@@ -474,10 +469,18 @@ class PPOTrainer:
         self.best = state.get("best")
         torch.set_rng_state(state["torch_rng"])
         self._set_device_rng(state.get("device_rng"))
-        # A step-0 checkpoint precedes the collector's first reset, which must still happen.
+        # A step-0 state precedes the collector's first reset, which must still happen.
         self.env.load_state_dict(to_arrays(state["env"]), continue_episodes=self.steps > 0)
         tracker = to_arrays(state["tracker"])
         self.tracker.returns, self.tracker.lengths = tracker["returns"], tracker["lengths"]
+
+    def save(self) -> None:
+        atomic_torch_save(self.state_dict(), self.checkpoint)
+
+    def load(self) -> None:
+        """Continue from the checkpoint exactly (a damaged one is a
+        :class:`~rxr_bench.training.checkpoints.CheckpointError`)."""
+        self.load_state_dict(read_checkpoint(self.checkpoint, resume=True))
 
     def _device_rng(self) -> torch.Tensor | None:
         """The random stream of the CUDA device the environment and the networks are on (the
