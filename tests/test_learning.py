@@ -589,13 +589,9 @@ class _MovesEverything(Pretrainer):
         del context
 
     def run(self, context: PretrainContext) -> dict[str, object]:
-        frames = context.env.batch.n * context.budget.rollout_steps
-        collector = context.net.collector(context.env, frames, frames)
-        try:
-            for batch in collector:
-                context.net.actor.update_norm(batch.get("observation"))
-        finally:
-            collector.shutdown()
+        from rxr_bench_plugins.pretraining.ipt import observe_rollouts
+
+        frames = observe_rollouts(context)  # IPT's own rollouts, setting the normalisation
         with torch.no_grad():
             for parameter in context.net.actor.parameters():
                 parameter.add_(0.1 * torch.randn_like(parameter))
