@@ -20,13 +20,19 @@ LR_RANGE = (1e-6, 1e-2)
 @dataclass(frozen=True)
 class PPOConfig:
     hidden: tuple[int, ...] = (256, 256)
-    """Two hidden layers of 256: the usual size for 15-joint hands (OpenAI, HORA use more)."""
+    """Two hidden layers of 256: the usual size for 15-joint hands (OpenAI, HORA use more).
+    HORA's 512, 256, 128 gave the U -1.63 on average over seeds 0-2 (the default -2.93),
+    with more drops, and the cube's seed 0 +15.67 (+17.16): not kept (docs/learning.md,
+    rows AH5, AH6)."""
     learning_rate: float = 3e-4
+    """1e-4 learned the grasp more slowly: cube seed 0 +0.89 / drop 0.31 on the evaluation
+    set against +17.16 / 0.06, U -2.82 against -2.44 (rows AH7, AH8)."""
     gamma: float = 0.99
     """An effective horizon of ~100 steps (10 s at 10 Hz), half of a 20-s gait episode
     (0.995 dropped 94 % of evaluation episodes, row G)."""
     lmbda: float = 0.95
     clip_epsilon: float = 0.2
+    """0.1 on the U: -4.76 / drop 0.28 against -2.44 / 0.12 (row AH10)."""
     entropy_coeff: float = 0.0
     """No entropy bonus: the state-independent log std is learned and starts at INIT_STD."""
     critic_coeff: float = 0.5
@@ -37,7 +43,8 @@ class PPOConfig:
     than the evaluation's noiseless execution ever does: with the start-relative
     observation, the pose penalty and the finger symmetry (seed 0), 0.1 gave +10.93 /
     drop 0.00 on evaluation set v3 and 0.3 +4.53 / 0.12 (docs/learning.md rows AA1, AA7);
-    without them, 0.2 evaluated worse than 0.5, the earlier default (row C)."""
+    without them, 0.2 evaluated worse than 0.5, the earlier default (row C). 0.05 on the
+    U: -3.43 / drop 0.22 against -2.44 / 0.12 (row AH9)."""
     final_std: float = 0.0
     """When above 0, the action std is not learned but follows a schedule from ``init_std``
     at the first PPO step to this at the last (geometric), so the mean action is last
@@ -56,9 +63,11 @@ class PPOConfig:
     """Adaptive learning rate (rl_games' schedule): after each epoch the rate is divided by
     1.5 when the mean approximate KL exceeded twice this, multiplied by 1.5 when it fell
     below half of it, within LR_RANGE. 0 = a fixed rate. Off: with 0.016 (and lr 1e-3, or
-    with value clipping) no better than without (docs/learning.md, rows E and H)."""
+    with value clipping) no better than without (docs/learning.md, rows E and H); 0.016 at
+    suite 0.3 on the U, -4.82 / drop 0.22 against -2.44 / 0.12 (row AH2)."""
     value_clip: float = 0.0
-    """Clip the value update to this distance from the collected value (0 = off)."""
+    """Clip the value update to this distance from the collected value (0 = off). Off: 0.2
+    on the U, -3.44 / drop 0.22 against -2.44 / 0.12 (row AH4)."""
     reward_scale: float = 1.0
     """Rewards are multiplied by this before GAE and the value loss (the critic learns
     scaled returns; curves and evaluations report the task's own). 1: 0.1 dropped 88 % of
@@ -123,7 +132,9 @@ class PPOConfig:
     absolute observation, it was within seed noise (row Z3)."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
-    0.4 (the real hand's 0.6 rad/s) was worse (row D)."""
+    0.4 (the real hand's 0.6 rad/s) was worse (row D), and at suite 0.3 it still is on the
+    cube (+9.38 against +17.16, seed 0) and within noise on the U (-1.75 / drop 0.16
+    against -2.44 / 0.12; rows AH1, AH3)."""
 
 
 POSITIVE = {"learning_rate", "gamma", "lmbda", "init_std", "obs_clip", "reward_scale",
