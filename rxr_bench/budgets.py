@@ -118,6 +118,10 @@ class Budget:
     98 % at 0.15, and rxr_ipt and rxr trained on them keep the evaluation states better than
     holding still, where at 0.15 they did not (docs/learning.md, "A tree a policy can follow",
     rows AC1-AC6)."""
+    grasp_share: float = 0.0
+    """Share of the ``rxr_tree`` resets drawn from a pool of ``sgs_pool`` settled grasps of
+    the stable grasp sampler instead of the tree's paths (0 in every budget: R×R's resets
+    as the paper draws them)."""
     trial_seconds: int = 60
     """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
     hand: until the object falls; 60 s caps it). Only ``smoke`` shortens it."""
@@ -172,6 +176,7 @@ def reset_source_sizes(budget: Budget) -> dict[str, int | float]:
         "pool": budget.sgs_pool,
         "anneal_steps": budget.gc_anneal_steps,
         "alpha": budget.tree_alpha,
+        "grasp_share": budget.grasp_share,
     }
 
 

@@ -84,6 +84,30 @@ def test_rxr_tree_with_several_trees_hands_out_every_trees_paths(sim, tmp_path, 
     assert _rows_of(second.states(), starts).any() and _rows_of(first.states(), starts).any()
 
 
+def test_rxr_tree_with_a_grasp_share_starts_episodes_from_its_paths_and_an_sgs_pool(
+    sim, tmp_path, monkeypatch
+) -> None:
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path))
+    options = {"nodes": 40, "reset_nodes": 20, "kmax": 8, "episode_hold": False}
+    mixed = _source(sim, "rxr_tree", grasp_share=0.5, pool=4, **options)
+    assert mixed.grasps is not None and len(mixed.grasps.pool) == 4
+    assert not _rows_of(mixed.reset_states, list(mixed.grasps.pool)).any()
+    _, starts = _collect(sim, mixed, 60)
+    from_pool = _rows_of(mixed.grasps.pool, starts)
+    assert (from_pool | _rows_of(mixed.reset_states, starts)).all()
+    assert 0.2 < from_pool.mean() < 0.8  # both kinds, about half each
+    draws = mixed.sample(np.random.default_rng(1), 2000)
+    assert abs(_rows_of(mixed.grasps.pool, list(draws)).mean() - 0.5) < 0.05
+
+
+def test_a_grasp_share_outside_0_to_1_is_a_usage_error(sim, tmp_path, monkeypatch) -> None:
+    from rxr_bench.errors import UsageError
+
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path))
+    with pytest.raises(UsageError, match=r"grasp_share must be within 0\.\.1, got 1\.5"):
+        _source(sim, "rxr_tree", nodes=20, reset_nodes=10, kmax=8, grasp_share=1.5)
+
+
 def test_explored_restarts_record_visited_states_and_restart_from_them(sim) -> None:
     source = _source(sim, "er", capacity=10_000)
     _, starts = _collect(sim, source, 60)

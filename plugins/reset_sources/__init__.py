@@ -34,6 +34,8 @@ _TREE_OPTIONS = (
     Option("min_tips", int, 2, "fingertips touching the object at every node"),
     _EPISODE_HOLD,
     Option("trees", int, 1, "trees grown, seeds tree_seed, tree_seed + 1, ...; they share nodes"),
+    Option("grasp_share", float, 0.0, "share of resets drawn from an sgs pool instead (0..1)"),
+    Option("pool", int, 256, "sgs grasps in that pool (with grasp_share > 0)"),
 )
 
 

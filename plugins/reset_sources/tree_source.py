@@ -2,13 +2,18 @@
 
 The tree grows under the paper's 2-s check; of the nodes on the selected paths, those that do
 not hold the object for a whole episode under constant setpoints are left out
-(``episode_hold``, the default; :mod:`rxr_bench.tree.holds`)."""
+(``episode_hold``, the default; :mod:`rxr_bench.tree.holds`).
+
+With ``grasp_share`` above 0, that share of the resets is drawn instead from a pool of
+``pool`` settled grasps of the stable grasp sampler (:mod:`.sgs`), the rest from the tree's
+paths, each reset independently: a mixture of R×R's states and sgs's, off by default."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from rxr_bench.envs import load_task
+from rxr_bench.errors import UsageError
 from rxr_bench.resets import ResetSource, episode_check
 from rxr_bench.simulator import Simulator
 from rxr_bench.tree.forest import GrownTree, grow_forest
@@ -16,6 +21,7 @@ from rxr_bench.tree.grrt import TreeParams
 from rxr_bench.tree.holds import node_holds
 from rxr_bench.tree.space import space_for_task
 from rxr_bench.tree.store import TreeStore
+from rxr_bench_plugins.reset_sources.sgs import StableGraspSampler
 
 
 class TreeResets(ResetSource):
@@ -36,10 +42,14 @@ class TreeResets(ResetSource):
         min_tips: int = 2,
         episode_hold: bool = True,
         trees: int = 1,
+        grasp_share: float = 0.0,
+        pool: int = 256,
         progress: bool = False,
         store: TreeStore | None = None,
     ) -> None:
         super().__init__(sim, task, seed)
+        if not 0.0 <= grasp_share <= 1.0:
+            raise UsageError(f"rxr_tree grasp_share must be within 0..1, got {grasp_share}")
         params = TreeParams(
             space=space_for_task(task),
             kmax=kmax,
@@ -79,8 +89,22 @@ class TreeResets(ResetSource):
                 "the object for a whole episode"
             )
 
+        self.grasp_share = float(grasp_share)
+        self.grasps: StableGraspSampler | None = None
+        """The sgs pool a ``grasp_share`` of the resets comes from (None when 0)."""
+        if self.grasp_share > 0.0:
+            self.grasps = StableGraspSampler(sim, task, seed=seed, pool=pool, progress=progress)
+
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
-        return self.reset_states[rng.integers(0, len(self.reset_states), size=n)]
+        states = self.reset_states[rng.integers(0, len(self.reset_states), size=n)]
+        if self.grasps is None:
+            return states
+        from_pool = rng.random(n) < self.grasp_share
+        pool = self.grasps.pool
+        states[from_pool] = pool[rng.integers(0, len(pool), size=int(from_pool.sum()))]
+        return states
 
     def states(self) -> np.ndarray:
-        return self.reset_states
+        if self.grasps is None:
+            return self.reset_states
+        return np.concatenate([self.reset_states, self.grasps.pool])
