@@ -122,6 +122,9 @@ class Budget:
     """Share of the ``rxr_tree`` resets drawn from a pool of ``sgs_pool`` settled grasps of
     the stable grasp sampler instead of the tree's paths (0 in every budget: R×R's resets
     as the paper draws them)."""
+    sgs_roll_noise: float = 0.2
+    """The ``sgs`` grasps' closing roll per finger, within +-this (rad): sgs v2's 0.2 in
+    every budget."""
     trial_seconds: int = 60
     """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
     hand: until the object falls; 60 s caps it). Only ``smoke`` shortens it."""
@@ -177,6 +180,7 @@ def reset_source_sizes(budget: Budget) -> dict[str, int | float]:
         "anneal_steps": budget.gc_anneal_steps,
         "alpha": budget.tree_alpha,
         "grasp_share": budget.grasp_share,
+        "roll_noise": budget.sgs_roll_noise,
     }
 
 

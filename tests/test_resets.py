@@ -477,3 +477,21 @@ def test_hold_results_are_cached_and_a_broken_cache_is_rechecked(sim, tmp_path, 
 def test_sgs_grasps_hold_a_whole_episode(sim) -> None:
     source = _source(sim, "sgs", pool=4)
     assert episode_check(load_task("gait"), sim).run(sim, source.pool).all()
+
+
+def test_sgs_roll_noise_spreads_the_fingers_rolls(sim) -> None:
+    def roll_spread(roll_noise: float) -> float:
+        source = _source(sim, "sgs", pool=8, episode_hold=False, roll_noise=roll_noise)
+        targets = sim.controller_targets(source.pool)
+        initial = sim.controller_targets(sim.initial_state()[None])
+        return float(np.abs(targets - initial)[:, 0::3].mean())  # each finger's roll joint
+
+    narrow, wide = roll_spread(0.05), roll_spread(0.6)
+    assert narrow < 0.05 and wide > 3 * narrow
+
+
+def test_sgs_roll_noise_outside_0_to_pi_is_a_usage_error(sim) -> None:
+    from rxr_bench.errors import UsageError
+
+    with pytest.raises(UsageError, match="roll_noise must be within"):
+        _source(sim, "sgs", pool=2, roll_noise=-0.1)

@@ -55,7 +55,11 @@ def register_reset_sources(register: Callable[[ResetSourceSpec], None]) -> None:
             name="sgs",
             description="Stable grasp sampler: random joints and object orientations, settled",
             factory="rxr_bench_plugins.reset_sources.sgs:StableGraspSampler",
-            options=(Option("pool", int, 256, "stable grasps to collect"), _EPISODE_HOLD),
+            options=(
+                Option("pool", int, 256, "stable grasps to collect"),
+                _EPISODE_HOLD,
+                Option("roll_noise", float, 0.2, "each finger's closing roll within +-this (rad)"),
+            ),
             version="2",
         )
     )

@@ -3,7 +3,7 @@ caches are the same idea).
 
 Each candidate: a random object orientation (gait: any yaw, tilt within 0.2 rad; other tasks:
 uniform over SO(3)) at the grasp position; fingers open, then closed with gravity off onto
-random fingertip targets around the object (random roll within ``ROLL_NOISE``, random depth
+random fingertip targets around the object (random roll within ``roll_noise``, random depth
 within ``DEPTH_NOISE``, aimed ``SQUEEZE`` inside the surface as the documented grasp is), then
 gravity on; kept if it touches only with fingertips, with at least three of them, passes
 the 2 s stability check and (``episode_hold``, the default; version 2) holds the object for a
@@ -18,6 +18,7 @@ import math
 import numpy as np
 
 from rxr_bench.envs import load_task
+from rxr_bench.errors import UsageError
 from rxr_bench.grasp import (
     CLOSE_TIME,
     GRASP_DEPTH,
@@ -35,6 +36,7 @@ from rxr_bench.task import MIN_TIPS_FOR_GRASP
 from rxr_bench.tree.space import MAX_TILT
 
 ROLL_NOISE = 0.2
+"""rad: each finger's closing roll is drawn within +-this (the ``roll_noise`` option's default)."""
 DEPTH_NOISE = 0.005
 BATCH = 32
 MIN_AIM_RADIUS = 0.02
@@ -52,9 +54,13 @@ class StableGraspSampler(ResetSource):
         pool: int = 256,
         max_rounds: int = 64,
         episode_hold: bool = True,
+        roll_noise: float = ROLL_NOISE,
         progress: bool = False,
     ) -> None:
         super().__init__(sim, task, seed)
+        if not 0.0 <= roll_noise <= math.pi:
+            raise UsageError(f"sgs roll_noise must be within 0..pi rad, got {roll_noise}")
+        self.roll_noise = float(roll_noise)
         self.checks = [StabilityCheck()]
         if episode_hold:
             self.checks.append(episode_check(load_task(task), sim))
@@ -95,7 +101,7 @@ class StableGraspSampler(ResetSource):
                 surface = entry + hand.tip_radius
                 depth = GRASP_DEPTH + rng.uniform(-DEPTH_NOISE, DEPTH_NOISE)
                 q_open[3 * i + 1 : 3 * i + 3] = finger_ik(surface + 2 * OPEN_CLEARANCE, depth, hand)
-                q_close[3 * i] = rng.uniform(-ROLL_NOISE, ROLL_NOISE)
+                q_close[3 * i] = rng.uniform(-self.roll_noise, self.roll_noise)
                 q_close[3 * i + 1 : 3 * i + 3] = finger_ik(
                     max(surface - SQUEEZE, MIN_AIM_RADIUS), depth, hand
                 )

@@ -1,0 +1,65 @@
+"""A run's evaluation split by the start state's grasp: each evaluation state (small budget)
+is held under constant setpoints for a whole episode and called clean when at least three
+fingertips touch the object at every step and nothing else (palm, links) touches it at any
+(:mod:`clean_grasps`); then each run's stored per-episode results (``evaluation.json``,
+nothing is rerun) are averaged over the clean states and over the others: return, share
+dropped, rotation per episode.
+
+python docs/measurements/eval_by_grasp.py OBJECT RUN...
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from common import parts
+
+from rxr_bench.budgets import get_budget
+from rxr_bench.envs import EpisodeBatch
+from rxr_bench.evaluation.evalset import build_eval_set
+
+
+def clean_states(task, sim, states: np.ndarray) -> np.ndarray:
+    """Per state: three fingertips or more throughout a held episode and no other contact."""
+    n = len(states)
+    batch = EpisodeBatch(task, sim, n, "down")
+    batch.reset(np.arange(n), np.random.default_rng(0), states=states)
+    clean = np.ones(n, dtype=bool)
+    for _ in range(task.episode_steps):
+        _, info = batch.step(np.zeros((n, batch.n_joints)))
+        clean &= ~info["dropped"] & (info["tips_in_contact"] >= 3)
+        clean &= info["non_tip_contacts"] == 0
+    return clean
+
+
+def episodes(run: str) -> dict[str, np.ndarray]:
+    returns = json.loads((Path(run) / "evaluation.json").read_text())["protocols"]["returns"]
+    return {k: np.asarray(v) for k, v in returns["per_episode"].items() if isinstance(v, list)}
+
+
+def describe(mine: dict[str, np.ndarray], rows: np.ndarray, steps: int) -> str:
+    if not rows.any():
+        return "none"
+    dropped = mine["held_steps"][rows] < steps
+    return (
+        f"{mine['returns'][rows].mean():+7.2f} / drop {dropped.mean():.2f} / "
+        f"{mine['rotation_z'][rows].mean():+.2f} rad"
+    )
+
+
+obj, runs = sys.argv[1], sys.argv[2:]
+task, sim = parts(obj)
+clean = clean_states(task, sim, build_eval_set(sim, task, obj, get_budget("small")).states)
+print(f"{obj}: {clean.sum()} clean evaluation states of {len(clean)}")
+print("run | clean states: return / drop / rotation | other states: return / drop / rotation")
+for run in runs:
+    mine = episodes(run)
+    if len(mine["returns"]) != len(clean):
+        sys.exit(f"{run}: {len(mine['returns'])} episodes, the evaluation set has {len(clean)}")
+    print(
+        f"{Path(run).name} | {describe(mine, clean, task.episode_steps)} | "
+        f"{describe(mine, ~clean, task.episode_steps)}"
+    )
