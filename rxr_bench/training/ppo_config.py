@@ -93,7 +93,10 @@ class PPOConfig:
     rxr averaged +9.83 with drop 0.03 on evaluation set v3; with 1.0 instead, seed 0 gave
     +2.95 / 0.16 (docs/learning.md rows AA1, AA4; without any pose penalty or symmetry,
     -12.85 / 0.44, row Y3). It holds policies near their grasp: the main job's three seeds
-    turn the cube 0.3 rad per evaluation episode (docs/learning.md, "gait v4")."""
+    turn the cube 0.3 rad per evaluation episode (docs/learning.md, "gait v4"). It also holds
+    sgs's seed 2 at its grasps: at 1M steps it turns the cube 0.001 rad/s with the penalty
+    and gaits at 0.347 rad/s without it (docs/learning.md rows AI4, AI6); the default is
+    what rxr, the main job's method, measured best with."""
     pose_decay: float = 0.0
     """The pose penalty falls linearly over training by this fraction of itself: its weight
     is ``pose_penalty x (1 - pose_decay x progress)``, progress the fraction of the run's
