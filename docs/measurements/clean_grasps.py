@@ -13,25 +13,15 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from common import parts, training_source
+from common import held_grasps, parts, training_source
 
 from rxr_bench.budgets import get_budget
-from rxr_bench.envs import EpisodeBatch
 from rxr_bench.evaluation.evalset import build_eval_set
 
 
-def held_grasps(task, sim, states: np.ndarray) -> str:
+def held_grasps_line(task, sim, states: np.ndarray) -> str:
     n = len(states)
-    batch = EpisodeBatch(task, sim, n, "down")
-    batch.reset(np.arange(n), np.random.default_rng(0), states=states)
-    three_tips = np.ones(n, dtype=bool)
-    tips_only = np.ones(n, dtype=bool)
-    contacts = np.zeros(n)
-    for _ in range(task.episode_steps):
-        _, info = batch.step(np.zeros((n, batch.n_joints)))
-        three_tips &= ~info["dropped"] & (info["tips_in_contact"] >= 3)
-        tips_only &= info["non_tip_contacts"] == 0
-        contacts += info["non_tip_contacts"]
+    three_tips, tips_only, contacts = held_grasps(task, sim, states)
     clean = three_tips & tips_only
     return (
         f"{n:5d} states  >= 3 fingertips throughout {three_tips.mean():.2f}  no other contact "
@@ -43,5 +33,5 @@ def held_grasps(task, sim, states: np.ndarray) -> str:
 obj = sys.argv[1] if len(sys.argv) > 1 else "cube"
 task, sim = parts(obj)
 evaluation = build_eval_set(sim, task, obj, get_budget("small")).states
-print(f"evaluation set   {held_grasps(task, sim, evaluation)}", flush=True)
-print(f"training resets  {held_grasps(task, sim, training_source(sim).states())}", flush=True)
+print(f"evaluation set   {held_grasps_line(task, sim, evaluation)}", flush=True)
+print(f"training resets  {held_grasps_line(task, sim, training_source(sim).states())}", flush=True)

@@ -88,3 +88,32 @@ def keep_robust(source, sim, check) -> int:
         ]
     )
     return before
+
+
+def held_grasps(task, sim, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each state held under constant setpoints for a whole episode: per state, whether at
+    least three fingertips touched the object at every step (and it never dropped), whether
+    nothing else (palm, links) touched it at any step, and its non-fingertip contacts summed
+    over the episode."""
+    from rxr_bench.envs import EpisodeBatch
+
+    n = len(states)
+    batch = EpisodeBatch(task, sim, n, "down")
+    batch.reset(np.arange(n), np.random.default_rng(0), states=states)
+    three_tips = np.ones(n, dtype=bool)
+    tips_only = np.ones(n, dtype=bool)
+    contacts = np.zeros(n)
+    for _ in range(task.episode_steps):
+        _, info = batch.step(np.zeros((n, batch.n_joints)))
+        three_tips &= ~info["dropped"] & (info["tips_in_contact"] >= 3)
+        tips_only &= info["non_tip_contacts"] == 0
+        contacts += info["non_tip_contacts"]
+    return three_tips, tips_only, contacts
+
+
+def stored_episodes(run: str | Path) -> dict[str, np.ndarray]:
+    """A run's stored per-episode results of the returns protocol (``evaluation.json``)."""
+    import json
+
+    returns = json.loads((Path(run) / "evaluation.json").read_text())["protocols"]["returns"]
+    return {k: np.asarray(v) for k, v in returns["per_episode"].items() if isinstance(v, list)}

@@ -10,34 +10,14 @@ python docs/measurements/eval_by_grasp.py OBJECT RUN...
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
 import numpy as np
-from common import parts
+from common import held_grasps, parts, stored_episodes
 
 from rxr_bench.budgets import get_budget
-from rxr_bench.envs import EpisodeBatch
 from rxr_bench.evaluation.evalset import build_eval_set
-
-
-def clean_states(task, sim, states: np.ndarray) -> np.ndarray:
-    """Per state: three fingertips or more throughout a held episode and no other contact."""
-    n = len(states)
-    batch = EpisodeBatch(task, sim, n, "down")
-    batch.reset(np.arange(n), np.random.default_rng(0), states=states)
-    clean = np.ones(n, dtype=bool)
-    for _ in range(task.episode_steps):
-        _, info = batch.step(np.zeros((n, batch.n_joints)))
-        clean &= ~info["dropped"] & (info["tips_in_contact"] >= 3)
-        clean &= info["non_tip_contacts"] == 0
-    return clean
-
-
-def episodes(run: str) -> dict[str, np.ndarray]:
-    returns = json.loads((Path(run) / "evaluation.json").read_text())["protocols"]["returns"]
-    return {k: np.asarray(v) for k, v in returns["per_episode"].items() if isinstance(v, list)}
 
 
 def describe(mine: dict[str, np.ndarray], rows: np.ndarray, steps: int) -> str:
@@ -52,11 +32,14 @@ def describe(mine: dict[str, np.ndarray], rows: np.ndarray, steps: int) -> str:
 
 obj, runs = sys.argv[1], sys.argv[2:]
 task, sim = parts(obj)
-clean = clean_states(task, sim, build_eval_set(sim, task, obj, get_budget("small")).states)
+three_tips, tips_only, _ = held_grasps(
+    task, sim, build_eval_set(sim, task, obj, get_budget("small")).states
+)
+clean = three_tips & tips_only
 print(f"{obj}: {clean.sum()} clean evaluation states of {len(clean)}")
 print("run | clean states: return / drop / rotation | other states: return / drop / rotation")
 for run in runs:
-    mine = episodes(run)
+    mine = stored_episodes(run)
     if len(mine["returns"]) != len(clean):
         sys.exit(f"{run}: {len(mine['returns'])} episodes, the evaluation set has {len(clean)}")
     print(

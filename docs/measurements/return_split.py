@@ -9,25 +9,17 @@ python docs/measurements/return_split.py HOLD_RUN RUN...
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
 
-import numpy as np
+from common import stored_episodes
 
 from rxr_bench.envs import load_task
 
-
-def episodes(run: str) -> dict[str, np.ndarray]:
-    returns = json.loads((Path(run) / "evaluation.json").read_text())["protocols"]["returns"]
-    return {k: np.asarray(v) for k, v in returns["per_episode"].items() if isinstance(v, list)}
-
-
-hold = episodes(sys.argv[1])
+hold = stored_episodes(sys.argv[1])
 steps = load_task("gait").episode_steps  # a held episode runs them all
 print(f"hold: {hold['returns'].mean():+.2f} over {len(hold['returns'])} states ({steps} steps)")
 for run in sys.argv[2:]:
-    mine = episodes(run)
+    mine = stored_episodes(run)
     if len(mine["returns"]) != len(hold["returns"]):
         sys.exit(f"{run}: {len(mine['returns'])} episodes, hold has {len(hold['returns'])}")
     dropped = mine["held_steps"] < steps
