@@ -149,6 +149,10 @@ class Task(ABC):
     """The policy observation's joint angles and setpoints are offsets from the setpoints the
     episode started from (``[q - s0, q_setpoint - s0, contacts]``), so every episode
     begins from the same joint inputs whatever its grasp (see the gait task, version 4)."""
+    observes_setpoints: bool = False
+    """The policy observation ends its sensed part with the absolute joint setpoints,
+    ``[..., contacts, q_setpoint]``: where each finger sits in its range, which a
+    start-relative observation alone cannot tell (the gait task's ``setpoints`` option)."""
     target_speed: float = 0.0
     """Rotation speed (rad/s) the reward tracks instead of maximising (0 = maximise)."""
     transfer: bool = False
@@ -156,7 +160,8 @@ class Task(ABC):
     (:mod:`rxr_bench.envs.transfer`)."""
 
     def policy_size(self, n_joints: int, n_tips: int) -> int:
-        return 2 * n_joints + n_tips + 4 * (self.includes_orientation + self.includes_goal)
+        sensed = (2 + self.observes_setpoints) * n_joints + n_tips
+        return sensed + 4 * (self.includes_orientation + self.includes_goal)
 
     def critic_size(self, n_joints: int, n_tips: int) -> int:
         return self.policy_size(n_joints, n_tips) + 13 + 3 * n_tips
@@ -176,14 +181,18 @@ class Task(ABC):
         per = n_joints // n_tips
         joints = np.roll(np.arange(n_joints).reshape(n_tips, per), 1, axis=0).ravel()
         tips = np.roll(np.arange(n_tips), 1)
-        observation = np.concatenate([joints, n_joints + joints, 2 * n_joints + tips])
+        parts = [joints, n_joints + joints, 2 * n_joints + tips]
+        if self.observes_setpoints:
+            parts.append(2 * n_joints + n_tips + joints)
+        observation = np.concatenate(parts)
         return observation, joints
 
     def policy_bounds(self, joint_ranges: np.ndarray, n_tips: int) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper bounds of the policy observation: joints within +-pi (their
         limits are soft under contact), setpoints within the joint ranges, contacts 0/1,
         quaternion components within +-1; for a start-relative observation, the offsets
-        these allow (joints within +-2 pi, setpoints within +-the joint range's width)."""
+        these allow (joints within +-2 pi, setpoints within +-the joint range's width); the
+        absolute setpoints (``observes_setpoints``) within the joint ranges."""
         n = len(joint_ranges)
         quats = 4 * (self.includes_orientation + self.includes_goal)
         joints_low, joints_high = np.full(n, -np.pi), np.full(n, np.pi)
@@ -192,8 +201,13 @@ class Task(ABC):
             width = joint_ranges[:, 1] - joint_ranges[:, 0]
             joints_low, joints_high = 2 * joints_low, 2 * joints_high
             setpoints_low, setpoints_high = -width, width
-        low = np.concatenate([joints_low, setpoints_low, np.zeros(n_tips), -np.ones(quats)])
-        high = np.concatenate([joints_high, setpoints_high, np.ones(n_tips), np.ones(quats)])
+        absolute = joint_ranges[:, :, None] if self.observes_setpoints else np.zeros((0, 2, 1))
+        low = np.concatenate(
+            [joints_low, setpoints_low, np.zeros(n_tips), absolute[:, 0, 0], -np.ones(quats)]
+        )
+        high = np.concatenate(
+            [joints_high, setpoints_high, np.ones(n_tips), absolute[:, 1, 0], np.ones(quats)]
+        )
         return low, high
 
     def sensed_observation(
@@ -206,7 +220,9 @@ class Task(ABC):
         """The part of every policy observation a hand senses itself: ``[q, q_setpoint,
         contacts]``, or for a start-relative task ``[q - start, q_setpoint - start,
         contacts]`` with ``start`` the setpoints the episode began from (what a hardware
-        target feeds a policy)."""
+        target feeds a policy), followed by the absolute setpoints for a task that
+        ``observes_setpoints``."""
+        absolute = [setpoint] if self.observes_setpoints else []
         if self.start_relative:
             if start is None:
                 raise ValueError(
@@ -214,7 +230,7 @@ class Task(ABC):
                     "setpoints; pass them as start"
                 )
             q, setpoint = q - start, setpoint - start
-        return np.concatenate([q, setpoint, touch.astype(float)], axis=-1)
+        return np.concatenate([q, setpoint, touch.astype(float), *absolute], axis=-1)
 
     def policy_observation(
         self, readout: Readout, goal: np.ndarray, start: np.ndarray | None = None

@@ -200,14 +200,16 @@ def test_a_periods_setpoint_profile_on_the_device_is_the_host_profile() -> None:
         assert np.array_equal(device.numpy(), host[:, 0]), (limit, latency)
 
 
-def test_the_resident_environment_steps_as_the_host_path(engines) -> None:
+@pytest.mark.parametrize("options", [{}, {"setpoints": True}], ids=["gait", "setpoints"])
+def test_the_resident_environment_steps_as_the_host_path(engines, options) -> None:
     """From the same states with the same actions, with drops and a partial reset on the
     way, the resident batch's rewards, observations, terminations and states are the host
     batch's (on one device the physics is the same program, and the readout's forward pass
     starts from a zeroed warm start as the host's does: without that, the fingertip forces
-    in the critic's observation differ by ~5e-4 N)."""
+    in the critic's observation differ by ~5e-4 N); the same with the absolute setpoints
+    observed."""
     cpu, warp = engines
-    task = load_task("gait")
+    task = load_task("gait", options)
     walked, _ = noisy_walk(cpu, batch=4, periods=1, seed=6)
     starts = warp.step(walked, warp.hand.clip_to_ranges(walked[:, None, warp._target] + 0.05))
     starts = starts.states[:, 0]

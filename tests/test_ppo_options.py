@@ -184,13 +184,17 @@ def turn_state(sim, state, turns: int = 1):
     return out
 
 
-def test_the_finger_rotation_is_a_symmetry_of_the_real_physics_and_the_gait_reward() -> None:
+@pytest.mark.parametrize("setpoints", [False, True])
+def test_the_finger_rotation_is_a_symmetry_of_the_real_physics_and_the_gait_reward(
+    setpoints: bool,
+) -> None:
     """The scene turned by one finger spacing, stepped with the relabelled actions, stays
     the turned scene: the observations relabel as ``Task.finger_rotation`` says and the
-    rewards are the same."""
+    rewards are the same (with and without the absolute setpoints observed)."""
     import numpy as np
 
     task, sim = build_parts("gait", "cube", "mujoco", "down", None, None)
+    task.observes_setpoints = setpoints
     observation, action = task.finger_rotation(15, 5)
     start = sim.initial_state()
     batch = EpisodeBatch(task, sim, 2, "down", None)

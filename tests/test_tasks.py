@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -275,3 +277,30 @@ def test_observations_follow_the_paper(sim) -> None:
     assert critic.shape == (35 + 13 + 15,)
     assert np.array_equal(critic[:35], obs)
     assert np.allclose(critic[-15:], readout.tip_force[0].ravel())
+
+
+def test_the_setpoints_option_shows_where_the_fingers_sit_which_relative_joints_hide(sim) -> None:
+    """Two grasps that differ only in how far the fingers are rolled look the same to the
+    start-relative observation at their starts; with ``setpoints`` the policy also sees
+    the absolute setpoints, in their own block that the finger relabelling turns as it
+    turns the joints, within the joint ranges' bounds."""
+    readout = sim.readout(sim.initial_state())
+    goal = readout.object_quat
+    rolled = dataclasses.replace(readout, target=readout.target + 0.3)
+    plain, seeing = load_task("gait"), load_task("gait", {"setpoints": True})
+    assert not plain.observes_setpoints and seeing.observes_setpoints
+    starts = [plain.policy_observation(r, goal, r.target)[0] for r in (readout, rolled)]
+    assert np.array_equal(starts[0][15:35], starts[1][15:35])  # relative: the same
+    seen = [seeing.policy_observation(r, goal, r.target)[0] for r in (readout, rolled)]
+    assert seen[0].shape == (seeing.policy_size(15, 5),) == (50,)
+    assert np.array_equal(seen[0][:35], starts[0])  # the plain observation, then
+    assert np.array_equal(seen[0][35:], readout.target[0])  # the absolute setpoints
+    assert np.allclose(seen[1][35:] - seen[0][35:], 0.3)
+    assert seeing.critic_observation(readout, goal, readout.target).shape[-1] == 50 + 13 + 15
+    low, high = seeing.policy_bounds(sim.hand.joint_ranges, 5)
+    assert len(low) == len(high) == 50
+    assert np.array_equal(low[35:], sim.hand.joint_ranges[:, 0])
+    assert np.array_equal(high[35:], sim.hand.joint_ranges[:, 1])
+    observation, action = seeing.finger_rotation(15, 5)
+    assert np.array_equal(observation[35:], 35 + action)  # the setpoints turn as joints do
+    assert np.array_equal(observation[:35], plain.finger_rotation(15, 5)[0])

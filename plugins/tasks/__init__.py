@@ -22,6 +22,7 @@ def register_tasks(register: Callable[[TaskSpec], None]) -> None:
             options=(
                 Option("target_speed", float, 0.0, "rad/s the reward tracks (0 = maximise)"),
                 Option("transfer", bool, False, "train with the real hand's limits (curriculum)"),
+                Option("setpoints", bool, False, "observe the absolute joint setpoints too"),
             ),
         )
     )

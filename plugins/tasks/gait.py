@@ -103,14 +103,18 @@ MAX_TARGET_SPEED = ROTATION_CLIP / HAND.control_dt
 
 
 class Gait(Task):
-    """Options (both off by default, the benchmark's task):
+    """Options (all off by default, the benchmark's task):
 
     - ``target_speed`` (rad/s): the paper's change for the real hand, "maintain a desired
       velocity instead of maximising": the rotation term becomes ``target - |w - target|``
       (``w`` the clipped rotation rate), equal to the maximising term up to the target and
       falling beyond it;
     - ``transfer``: train for transfer, the real hand's limits (and the tracking, when a
-      target speed is set) switched on one after another (:mod:`rxr_bench.envs.transfer`).
+      target speed is set) switched on one after another (:mod:`rxr_bench.envs.transfer`);
+    - ``setpoints``: the policy also observes the absolute joint setpoints
+      (``Task.observes_setpoints``), so it can tell a grasp with its fingers rolled toward a
+      limit from the start grasp, which the start-relative joints alone cannot
+      (docs/learning.md, rows AJ).
     """
 
     name = "gait"
@@ -118,7 +122,9 @@ class Gait(Task):
     episode_steps = EPISODE_STEPS
     start_relative = True
 
-    def __init__(self, target_speed: float = 0.0, transfer: bool = False) -> None:
+    def __init__(
+        self, target_speed: float = 0.0, transfer: bool = False, setpoints: bool = False
+    ) -> None:
         if not 0.0 <= target_speed <= MAX_TARGET_SPEED:
             raise UsageError(
                 f"gait target_speed must be within 0..{MAX_TARGET_SPEED:g} rad/s (0 = "
@@ -126,6 +132,7 @@ class Gait(Task):
             )
         self.target_speed = float(target_speed)
         self.transfer = bool(transfer)
+        self.observes_setpoints = bool(setpoints)
 
     def drop_reward(self, episodes: EpisodeVars) -> np.ndarray:
         remaining = np.maximum(self.episode_steps - episodes.steps - 1, 0)

@@ -156,8 +156,9 @@ class ResidentEpisodeBatch(EpisodeBatchBase):
                                           for f in fields(DeviceEpisodes)})  # fmt: skip
 
     def _policy_parts(self) -> list[torch.Tensor]:
-        """``[q, q_setpoint, contacts]`` (+ the object's orientation for tasks that include
-        it), the joint parts less the episode's start setpoints for a start-relative task,
+        """``[q, q_setpoint, contacts]`` (+ the absolute setpoints, + the object's orientation
+        for tasks that include them), the joint parts less the episode's start setpoints for a
+        start-relative task,
         float64 (``Task.policy_observation``)."""
         readout = self.readout
         q, setpoint = readout.q, readout.target
@@ -165,6 +166,8 @@ class ResidentEpisodeBatch(EpisodeBatchBase):
             start = self.episodes.start_setpoint
             q, setpoint = q - start, setpoint - start
         parts = [q, setpoint, readout.tip_contact.double()]
+        if self.task.observes_setpoints:
+            parts.append(readout.target)
         if self.task.includes_orientation:
             parts.append(canonical_quat(readout.object_quat))
         return parts
