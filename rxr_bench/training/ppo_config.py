@@ -50,7 +50,10 @@ class PPOConfig:
     at the first PPO step to this at the last (geometric), so the mean action is last
     optimised for the near-noiseless execution it is evaluated with. 0 = learned std. Off:
     0.05 scored -17.3 / -14.8 / -18.4 on evaluation set v3 against the main job's -10.5 /
-    -10.2 / -12.7 (seeds 0-2, docs/learning.md row X1)."""
+    -10.2 / -12.7 (seeds 0-2, docs/learning.md row X1). With the gait task's ``setpoints``
+    and no pose penalty, 0.03 turned a rotation the noisy policy made in training (row AJ2:
+    0.18 rad/s sampled, 0.02 deterministic) into one the mean action makes (row AJ4: 0.27
+    rad/s from the start grasp), still below ``hold`` on the evaluation set."""
     obs_clip: float = 5.0
     actor_output_gain: float = 0.01
     """Scale of the actor's last layer at initialisation (its bias starts at 0), so the
