@@ -201,12 +201,12 @@ class Task(ABC):
             width = joint_ranges[:, 1] - joint_ranges[:, 0]
             joints_low, joints_high = 2 * joints_low, 2 * joints_high
             setpoints_low, setpoints_high = -width, width
-        absolute = joint_ranges[:, :, None] if self.observes_setpoints else np.zeros((0, 2, 1))
+        absolute = joint_ranges if self.observes_setpoints else np.zeros((0, 2))
         low = np.concatenate(
-            [joints_low, setpoints_low, np.zeros(n_tips), absolute[:, 0, 0], -np.ones(quats)]
+            [joints_low, setpoints_low, np.zeros(n_tips), absolute[:, 0], -np.ones(quats)]
         )
         high = np.concatenate(
-            [joints_high, setpoints_high, np.ones(n_tips), absolute[:, 1, 0], np.ones(quats)]
+            [joints_high, setpoints_high, np.ones(n_tips), absolute[:, 1], np.ones(quats)]
         )
         return low, high
 

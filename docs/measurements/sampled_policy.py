@@ -27,9 +27,9 @@ def sampled(net, seed: int = 0):
 
     @torch.no_grad()
     def policy(observations: np.ndarray) -> np.ndarray:
-        loc, scale = net.actor(torch.from_numpy(observations))
-        noise = torch.randn(loc.shape, generator=generator, dtype=loc.dtype)
-        return (loc + scale * noise).numpy()
+        loc, scale = net.actor(torch.from_numpy(observations).to(net.device))
+        noise = torch.randn(loc.shape, generator=generator, dtype=loc.dtype).to(net.device)
+        return (loc + scale * noise).cpu().numpy()
 
     return policy
 
@@ -53,8 +53,9 @@ for directory in map(Path, sys.argv[1:]):
     request, budget = RunRequest(**config["request"]), Budget(**config["budget"])
     task = load_task(request.task, request.task_options)
     sim = run._simulator(request)
-    net = run.load_net(task, sim)
-    print(f"{directory.name} (steps {run.load_checkpoint()['steps']})")
+    state = run.load_checkpoint()
+    net = run.load_net(task, sim, state)
+    print(f"{directory.name} (steps {state['steps']})")
     for name, policy in (("deterministic", deterministic(net)), ("sampled", sampled(net))):
         print(line(name, evaluate_policy(policy, task, sim, request, budget)), flush=True)
     sim.close()
