@@ -261,9 +261,10 @@ def test_the_rotation_gain_pays_each_steps_clipped_turn_except_a_drops() -> None
     assert scaled_rewards(batch, PPOConfig(pose_penalty=0.0)) is batch
 
 
-def test_the_pose_decay_lowers_the_pose_penalty_with_trainings_progress() -> None:
+def test_the_pose_decay_and_rise_schedule_the_pose_penalty_with_trainings_progress() -> None:
     """``pose_decay`` d: the pose penalty's weight is ``pose_penalty x (1 - d x progress)``;
-    without it the weight is the same at every point of training."""
+    ``pose_rise`` r: it grows from 0 to its full weight at progress r; without either the
+    weight is the same at every point of training."""
     offset = torch.full((1, 2, 1), 0.1)
     batch = TensorDict(
         {"next": TensorDict({"reward": torch.ones(1, 2, 1), "pose_offset": offset},
@@ -280,3 +281,7 @@ def test_the_pose_decay_lowers_the_pose_penalty_with_trainings_progress() -> Non
     assert shaped(decaying, 1.0) == pytest.approx(1.0)
     constant = PPOConfig(pose_penalty=4.0)
     assert shaped(constant, 1.0) == shaped(constant, 0.0) == pytest.approx(0.6)
+    rising = PPOConfig(pose_penalty=4.0, pose_rise=0.5)
+    assert shaped(rising, 0.0) == pytest.approx(1.0)
+    assert shaped(rising, 0.25) == pytest.approx(1.0 - 0.2)
+    assert shaped(rising, 0.5) == shaped(rising, 1.0) == pytest.approx(0.6)

@@ -334,7 +334,7 @@ def scaled_rewards(
 ) -> TensorDictBase:
     """``batch`` with the rewards training optimises: the task's, less the training-only
     penalties (action, effort, pose), times the reward scale (a copy when they differ).
-    ``progress`` is the fraction of training done (the pose penalty's decay)."""
+    ``progress`` is the fraction of training done (the pose penalty's decay and rise)."""
     shaped = (config.action_penalty, config.effort_penalty, config.pose_penalty,
               config.rotation_gain)  # fmt: skip
     if config.reward_scale == 1.0 and not any(shaped):
@@ -351,6 +351,8 @@ def scaled_rewards(
     if config.pose_penalty:
         measure = "pose_common" if config.pose_common else "pose_offset"
         weight = config.pose_penalty * (1.0 - config.pose_decay * progress)
+        if config.pose_rise > 0:
+            weight *= min(1.0, progress / config.pose_rise)
         reward = reward - weight * batch.get(("next", measure))
     if config.rotation_gain:
         reward = reward + config.rotation_gain * rotation_rate(batch)
@@ -549,8 +551,8 @@ class PPOTrainer:
 
     @property
     def progress(self) -> float:
-        """The fraction of the run's steps done (the schedules of ``final_std`` and
-        ``pose_decay``)."""
+        """The fraction of the run's steps done (the schedules of ``final_std``,
+        ``pose_decay`` and ``pose_rise``)."""
         return min(1.0, self.steps / max(1, self.total_steps))
 
     def schedule_std(self) -> None:

@@ -110,6 +110,12 @@ class PPOConfig:
     0.099 rad/s from the start grasp by loosening the grasp to fewer than three fingertips,
     seeds 1 and 2 at 0.023 and 0.011 (0.011 and 0.008 at 0); 0.5 and 0.75 did no better,
     nor did rxr at 1 (docs/learning.md, rows AB5-AB10)."""
+    pose_rise: float = 0.0
+    """The pose penalty rises from 0 at the first step to its full weight at this fraction of
+    the run's steps (linearly), and stays there: a gait can appear before the penalty holds
+    the fingers near the grasp, as it does not when the penalty is on from the start
+    (docs/learning.md rows AI4, AK2). 0: the full weight from the start. Multiplies
+    ``pose_decay``'s schedule."""
     rotation_gain: float = 0.0
     """Training-only shaping: each step's reward plus this times the step's rotation rate
     about +z, clipped to 0.6 rad/s (the gait reward's own term, so 2 weighs rotation three
@@ -145,7 +151,7 @@ class PPOConfig:
 
 POSITIVE = {"learning_rate", "gamma", "lmbda", "init_std", "obs_clip", "reward_scale",
             "action_limit", "actor_output_gain", "clip_epsilon", "max_grad_norm"}  # fmt: skip
-FRACTIONS = {"gamma", "lmbda", "action_limit", "pose_decay"}
+FRACTIONS = {"gamma", "lmbda", "action_limit", "pose_decay", "pose_rise"}
 
 
 def _in_range(key: str, value: float) -> bool:
