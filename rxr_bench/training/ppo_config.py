@@ -53,7 +53,9 @@ class PPOConfig:
     -10.2 / -12.7 (seeds 0-2, docs/learning.md row X1). With the gait task's ``setpoints``
     and no pose penalty, 0.03 turned a rotation the noisy policy made in training (row AJ2:
     0.18 rad/s sampled, 0.02 deterministic) into one the mean action makes (row AJ4: 0.27
-    rad/s from the start grasp), still below ``hold`` on the evaluation set."""
+    rad/s from the start grasp), still below ``hold`` on the evaluation set; seed 2 gaited
+    too (0.27 rad/s), seed 1 did not (0.005), and the three dropped 0.28-0.44 of the
+    evaluation states (row AJ5)."""
     obs_clip: float = 5.0
     actor_output_gain: float = 0.01
     """Scale of the actor's last layer at initialisation (its bias starts at 0), so the
@@ -115,7 +117,10 @@ class PPOConfig:
     the run's steps (linearly), and stays there: a gait can appear before the penalty holds
     the fingers near the grasp, as it does not when the penalty is on from the start
     (docs/learning.md rows AI4, AK2). 0: the full weight from the start. Multiplies
-    ``pose_decay``'s schedule."""
+    ``pose_decay``'s schedule. Off: at 1 (rxr, setpoints observed, seed 0) the turning of
+    the run's first quarter went as the weight grew (0.78 rad per training episode, then
+    0.47, 0.21, 0.07), and the policy held as with the full weight: +8.32 / drop 0.09 on
+    the evaluation set, 0.002 rad/s from the start grasp (row AK4)."""
     rotation_gain: float = 0.0
     """Training-only shaping: each step's reward plus this times the step's rotation rate
     about +z, clipped to 0.6 rad/s (the gait reward's own term, so 2 weighs rotation three
