@@ -191,17 +191,26 @@ def get_budget(name: str) -> Budget:
         raise UsageError(unknown_name_message("budget", name, sorted(BUDGETS))) from None
 
 
+OFF_WHEN_ZERO = frozenset(f.name for f in fields(Budget) if f.default in (0, 0.0))
+"""Fields whose 0 means "off" (``grasp_share``, the validation fields): ``--set KEY=0``
+switches them off, on a budget that turns them on or a command line that names them."""
+
+
 def _parse_field(key: str, kind: Any, text: str) -> int | float:
-    """One override's value: a positive number of the field's type."""
+    """One override's value: a positive number of the field's type (or 0 where that is
+    off)."""
     is_float = kind in (float, "float")
     try:
         value: int | float = float(text) if is_float else int(text)
     except ValueError:
         expects = "a number" if is_float else "an integer"
         raise UsageError(f"budget field {key!r} expects {expects}, got {text!r}") from None
-    if is_float and not 0.0 < value < float("inf"):
+    if key in OFF_WHEN_ZERO:
+        if not 0.0 <= value < float("inf"):
+            raise UsageError(f"budget field {key!r} must be 0 (off) or positive, got {text!r}")
+    elif is_float and not 0.0 < value < float("inf"):
         raise UsageError(f"budget field {key!r} must be positive, got {text!r}")
-    if not is_float and value < 1:
+    elif not is_float and value < 1:
         raise UsageError(f"budget field {key!r} must be at least 1, got {value}")
     return value
 

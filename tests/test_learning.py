@@ -517,6 +517,25 @@ def test_run_usage_errors_exit_2(cli_inline: CliRunner, tmp_path: Path) -> None:
     assert resume_with_ppo.returncode == 2 and "drop --ppo" in resume_with_ppo.stderr
 
 
+def test_budget_fields_that_0_switches_off_take_0_and_the_others_refuse_it() -> None:
+    """``--set grasp_share=0`` (or a validation field at 0) switches the option off, even on
+    a budget whose value it already is; a size such as ``train_steps`` or ``tree_alpha`` must
+    stay positive, and nothing takes a negative value."""
+    small = get_budget("small")
+    on = override(small, ["grasp_share=0.5", "validation_states=8", "validation_every=2048"])
+    off = override(on, ["grasp_share=0", "validation_states=0", "validation_every=0"])
+    assert (off.grasp_share, off.validation_states, off.validation_every) == (0.0, 0, 0)
+    assert override(small, ["grasp_share=0"]) == small  # already off: still the named budget
+    for pair, message in [
+        ("grasp_share=-0.1", "budget field 'grasp_share' must be 0 (off) or positive"),
+        ("validation_states=-1", "budget field 'validation_states' must be 0 (off) or positive"),
+        ("train_steps=0", "budget field 'train_steps' must be at least 1, got 0"),
+        ("tree_alpha=0", "budget field 'tree_alpha' must be positive, got '0'"),
+    ]:
+        with pytest.raises(UsageError, match=message.replace("(", r"\(").replace(")", r"\)")):
+            override(small, [pair])
+
+
 def test_ppo_overrides_are_recorded_and_used(tmp_path: Path) -> None:
     """``--ppo`` reaches the trainer (the checkpoint's actor has the asked-for widths and
     std), and both the request and the configuration record it."""

@@ -1,7 +1,9 @@
 """How clean the start states' grasps are: each state held under constant setpoints for a
 whole 20-s episode (``hold``), the share of states that keep at least three fingertips on the
 object at every step, the share with no other contact (palm, links) at any step, the share
-with both ("clean": the alive bonus paid at every step and no contact penalty), and the mean
+with both ("clean": the alive bonus paid at every step and no contact penalty), the share
+held by the fingertips alone with fewer than three of them at some step (pinches: the group
+of evaluation states the gaiting policies drop most, ``eval_by_grasp.py``), and the mean
 count of non-fingertip contacts per step, for an object's evaluation set (small budget) and
 the main job's training resets (rxr_tree, small budget, seed 0).
 
@@ -23,9 +25,11 @@ def held_grasps_line(task, sim, states: np.ndarray) -> str:
     n = len(states)
     three_tips, tips_only, contacts = held_grasps(task, sim, states)
     clean = three_tips & tips_only
+    pinch = ~three_tips & tips_only
     return (
         f"{n:5d} states  >= 3 fingertips throughout {three_tips.mean():.2f}  no other contact "
-        f"{tips_only.mean():.2f}  clean {clean.mean():.2f} ({clean.sum()})  non-tip contacts "
+        f"{tips_only.mean():.2f}  clean {clean.mean():.2f} ({clean.sum()})  "
+        f"pinch {pinch.mean():.2f} ({pinch.sum()})  non-tip contacts "
         f"per step {contacts.mean() / task.episode_steps:.2f}"
     )
 
