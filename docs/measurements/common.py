@@ -114,6 +114,10 @@ def held_grasps(task, sim, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
 def stored_episodes(run: str | Path) -> dict[str, np.ndarray]:
     """A run's stored per-episode results of the returns protocol (``evaluation.json``)."""
     import json
+    import sys
 
-    returns = json.loads((Path(run) / "evaluation.json").read_text())["protocols"]["returns"]
+    stored = Path(run) / "evaluation.json"
+    if not stored.is_file():
+        sys.exit(f"{run}: no evaluation.json (not an evaluated run directory)")
+    returns = json.loads(stored.read_text())["protocols"]["returns"]
     return {k: np.asarray(v) for k, v in returns["per_episode"].items() if isinstance(v, list)}
