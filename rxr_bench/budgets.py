@@ -123,8 +123,9 @@ class Budget:
     the stable grasp sampler instead of the tree's paths (0 in every budget: R×R's resets
     as the paper draws them)."""
     sgs_roll_noise: float = 0.2
-    """The ``sgs`` grasps' closing roll per finger, within +-this (rad): sgs v2's 0.2 in
-    every budget."""
+    """The ``sgs`` source's closing roll per finger, within +-this (rad): sgs v2's 0.2 in
+    every budget. The ``rxr_tree`` pool of ``grasp_share`` does not take it (its grasps keep
+    sgs's default 0.2)."""
     trial_seconds: int = 60
     """Longest trial of the revolutions protocol in a run's own evaluation (the paper's real
     hand: until the object falls; 60 s caps it). Only ``smoke`` shortens it."""
