@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from common import held_grasps
+from common import SETPOINT_INPUTS, held_grasps, pinches
 
 from rxr_bench.budgets import Budget
 from rxr_bench.envs import load_task
@@ -26,9 +26,6 @@ from rxr_bench.evaluation.evalset import build_eval_set
 from rxr_bench.resolve import RunRequest
 from rxr_bench.runner import Run, evaluate_policy
 from rxr_bench.training.ppo import deterministic
-
-SETPOINT_INPUTS = 15
-"""The ``setpoints`` option's block: the last 15 inputs of the gait observation."""
 
 
 def blind(net):
@@ -73,7 +70,7 @@ for directory in map(Path, sys.argv[1:]):
     three_tips, tips_only, _ = held_grasps(
         task, sim, build_eval_set(sim, task, request.object, budget).states
     )
-    pinch = ~three_tips & tips_only
+    pinch = pinches(three_tips, tips_only)
     print(f"{directory.name} ({pinch.sum()} pinches)")
     for name, policy in (
         ("deterministic", deterministic(net)),

@@ -15,7 +15,7 @@ from __future__ import annotations
 import sys
 
 import numpy as np
-from common import held_grasps, parts, training_source
+from common import held_grasps, parts, pinches, training_source
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.evaluation.evalset import build_eval_set
@@ -25,7 +25,7 @@ def held_grasps_line(task, sim, states: np.ndarray) -> str:
     n = len(states)
     three_tips, tips_only, contacts = held_grasps(task, sim, states)
     clean = three_tips & tips_only
-    pinch = ~three_tips & tips_only
+    pinch = pinches(three_tips, tips_only)
     return (
         f"{n:5d} states  >= 3 fingertips throughout {three_tips.mean():.2f}  no other contact "
         f"{tips_only.mean():.2f}  clean {clean.mean():.2f} ({clean.sum()})  "

@@ -111,6 +111,16 @@ def held_grasps(task, sim, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     return three_tips, tips_only, contacts
 
 
+SETPOINT_INPUTS = HAND.n_joints
+"""The gait task's ``setpoints`` block: the last ``n_joints`` inputs of its observation."""
+
+
+def pinches(three_tips: np.ndarray, tips_only: np.ndarray) -> np.ndarray:
+    """Of :func:`held_grasps`'s answers, the pinches: states the fingertips alone hold, with
+    fewer than three of them on the object at some step."""
+    return ~three_tips & tips_only
+
+
 def stored_episodes(run: str | Path) -> dict[str, np.ndarray]:
     """A run's stored per-episode results of the returns protocol (``evaluation.json``)."""
     import json

@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from common import held_grasps, parts, stored_episodes
+from common import held_grasps, parts, pinches, stored_episodes
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.evaluation.evalset import build_eval_set
@@ -40,7 +40,7 @@ clean = three_tips & tips_only
 groups = {
     "3+ tips, tips only (clean)": clean,
     "3+ tips, other contacts": three_tips & ~tips_only,
-    "fewer than 3 tips, tips only": ~three_tips & tips_only,
+    "fewer than 3 tips, tips only": pinches(three_tips, tips_only),
     "fewer than 3 tips, other contacts": ~three_tips & ~tips_only,
 }
 episodes = {run: stored_episodes(run) for run in runs}
