@@ -85,8 +85,23 @@ def test_a_slower_evaluation_fails_its_floor(monkeypatch) -> None:
 
 
 def test_slower_ppo_updates_fail_the_env_alone_floor(monkeypatch) -> None:
+    # Updates are 3-7% of a training iteration, so even a 10x update left 0.56 against the
+    # floor of 0.52 on the CI machine (December 25): each update here instead waits twice
+    # as long as training has run so far, which makes training 3x slower on any machine.
     monkeypatch.setattr(test_ppo_speed, "ITERATIONS", 1)
-    monkeypatch.setattr(PPOTrainer, "update", stretched(PPOTrainer, "update", 10.0))
+    train, update = PPOTrainer.train, PPOTrainer.update
+    started: list[float] = []
+
+    def timed_train(self: PPOTrainer, *args: object, **kwargs: object) -> None:
+        started.append(time.perf_counter())
+        train(self, *args, **kwargs)  # type: ignore[arg-type]
+
+    def padded_update(self: PPOTrainer, *args: object, **kwargs: object) -> None:
+        update(self, *args, **kwargs)  # type: ignore[arg-type]
+        time.sleep(2.0 * (time.perf_counter() - started[-1]))
+
+    monkeypatch.setattr(PPOTrainer, "train", timed_train)
+    monkeypatch.setattr(PPOTrainer, "update", padded_update)
     figures = test_ppo_speed.measure_training(rounds=1)
     assert figures["to_env"].best < test_ppo_speed.ENV_FLOOR  # type: ignore[union-attr]
 
