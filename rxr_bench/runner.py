@@ -386,8 +386,10 @@ class Run:
                         "options": source_options,
                     },
                 )
-            batch, env = self._training_env(task, sim, budget, source, request.seed)
             config = ppo_config(self.config()["ppo"])
+            batch, env = self._training_env(
+                task, sim, budget, source, request.seed, config.setpoint_noise
+            )
             net = ActorCritic.for_batch(batch, config)
             trainer = PPOTrainer(
                 env,
@@ -448,7 +450,13 @@ class Run:
                              last_row)  # fmt: skip
 
     def _training_env(
-        self, task: Task, sim: Simulator, budget: Budget, source: ResetSource, seed: int
+        self,
+        task: Task,
+        sim: Simulator,
+        budget: Budget,
+        source: ResetSource,
+        seed: int,
+        setpoint_noise: float = 0.0,
     ) -> tuple[EpisodeBatch | ResidentEpisodeBatch, RxrTorchEnv]:
         """The training environment: on the simulator's device when it keeps worlds there
         and the task can be scored there (:mod:`rxr_bench.envs.resident`), else on the host.
@@ -456,12 +464,12 @@ class Run:
         schedule = budget.train_steps
         if offers_resident_worlds(sim, task):
             resident = ResidentEpisodeBatch(task, sim, budget.num_envs, "down", source)
-            env: RxrTorchEnv = ResidentTorchEnv(resident, source, seed, schedule)
+            env: RxrTorchEnv = ResidentTorchEnv(resident, source, seed, schedule, setpoint_noise)
             batch: EpisodeBatch | ResidentEpisodeBatch = resident
             kind = "resident"
         else:
             batch = EpisodeBatch(task, sim, budget.num_envs, "down", source, seed)
-            env = RxrTorchEnv(batch, source, seed=seed, schedule_steps=schedule)
+            env = RxrTorchEnv(batch, source, seed, schedule, setpoint_noise)
             kind = "host"
         description = {"kind": kind, "device": str(env.device), "copies": budget.num_envs}
         write_json(self.directory / "environment.json", description)

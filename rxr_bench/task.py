@@ -166,6 +166,16 @@ class Task(ABC):
     def critic_size(self, n_joints: int, n_tips: int) -> int:
         return self.policy_size(n_joints, n_tips) + 13 + 3 * n_tips
 
+    def setpoint_inputs(self, n_joints: int, n_tips: int) -> list[np.ndarray]:
+        """Where the policy observation holds the joint setpoints: one index array of
+        ``n_joints`` per block, the setpoints (start-relative or not) and, for a task that
+        ``observes_setpoints``, the absolute ones (``PPOConfig.setpoint_noise`` perturbs
+        these)."""
+        blocks = [n_joints + np.arange(n_joints)]
+        if self.observes_setpoints:
+            blocks.append(2 * n_joints + n_tips + np.arange(n_joints))
+        return blocks
+
     def finger_rotation(self, n_joints: int, n_tips: int) -> tuple[np.ndarray, np.ndarray] | None:
         """The hand's rotational symmetry in this task's policy observation, or None.
 

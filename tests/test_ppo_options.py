@@ -285,3 +285,55 @@ def test_the_pose_decay_and_rise_schedule_the_pose_penalty_with_trainings_progre
     assert shaped(rising, 0.0) == pytest.approx(1.0)
     assert shaped(rising, 0.25) == pytest.approx(1.0 - 0.2)
     assert shaped(rising, 0.5) == shaped(rising, 1.0) == pytest.approx(0.6)
+
+
+@pytest.mark.parametrize("setpoints", [False, True])
+def test_setpoint_noise_perturbs_only_the_actors_setpoint_inputs_and_survives_a_resume(
+    setpoints: bool,
+) -> None:
+    """With ``setpoint_noise`` the actor's observation is the exact one plus one draw per
+    copy and step on every setpoint block alike (nothing else, critic exact); a partial reset
+    redraws only the copies it resets, and a restored environment hands back the noisy
+    observation the uninterrupted one had."""
+    import numpy as np
+
+    task, sim = build_parts("gait", "cube", "mujoco", "down", {"nthread": 1}, None)
+    task.observes_setpoints = setpoints
+    try:
+        env = RxrTorchEnv(EpisodeBatch(task, sim, 3), None, seed=0, setpoint_noise=0.2)
+        first = env.reset()
+        exact = torch.from_numpy(env.batch.observe())
+        offset = (first["observation"] - exact).numpy()
+        blocks = task.setpoint_inputs(15, 5)
+        assert len(blocks) == 1 + setpoints
+        others = np.setdiff1d(np.arange(offset.shape[1]), np.concatenate(blocks))
+        assert np.abs(offset[:, others]).max() == 0
+        assert 0.1 < offset[:, blocks[0]].std() < 0.3
+        for block in blocks[1:]:  # the same draw on the absolute setpoints
+            assert np.allclose(offset[:, block], offset[:, blocks[0]], atol=1e-6)
+        assert torch.equal(
+            first["critic_observation"], torch.from_numpy(env.batch.critic_observe())
+        )
+        after = env.rand_step(first)["next"]
+        moved = (after["observation"] - torch.from_numpy(env.batch.observe())).numpy()
+        assert np.abs(moved[:, blocks[0]] - offset[:, blocks[0]]).min() > 0  # redrawn
+        before = env.noise.copy()
+        env._reset(TensorDict({"_reset": torch.tensor([[True], [False], [False]])}, [3]))
+        assert np.array_equal(env.noise[1:], before[1:]) and not np.array_equal(
+            env.noise[0], before[0]
+        )
+        state = env.state_dict()
+        current = torch.from_numpy(env.batch.observe()).clone()
+        for block in blocks:
+            current[:, block] += torch.from_numpy(env.noise).float()
+        kept = env._step(TensorDict({"action": torch.zeros(3, 15)}, [3]))["observation"]
+        restored = RxrTorchEnv(EpisodeBatch(task, sim, 3), None, seed=5, setpoint_noise=0.2)
+        restored.load_state_dict(state)
+        continued = restored._reset(None)["observation"]  # a resumed collector's first reset
+        assert torch.allclose(continued, current, atol=1e-6)
+        again = restored._step(TensorDict({"action": torch.zeros(3, 15)}, [3]))["observation"]
+        assert torch.allclose(again, kept, atol=1e-6)
+        quiet = RxrTorchEnv(EpisodeBatch(task, sim, 3), None, seed=0)
+        assert torch.equal(quiet.reset()["observation"], torch.from_numpy(quiet.batch.observe()))
+    finally:
+        sim.close()

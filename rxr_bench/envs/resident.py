@@ -259,9 +259,11 @@ class ResidentTorchEnv(RxrTorchEnv):
         self.total_steps += self.batch.n
         self._apply_schedules()
         n = self.batch.n
+        observation = self._observation(info)
+        self._noisy(observation, np.arange(n))
         return TensorDict(
             {
-                **self._observation(info),
+                **observation,
                 "reward": reward.float().reshape(n, 1),
                 "done": (terminated | truncated).reshape(n, 1),
                 "terminated": terminated.reshape(n, 1),

@@ -34,6 +34,7 @@ class RxrTorchEnv(EnvBase):
         reset_source: ResetSource | None,
         seed: int = 0,
         schedule_steps: int | None = None,
+        setpoint_noise: float = 0.0,
     ):
         device = getattr(batch, "device", "cpu")  # a resident batch's (resident_env.py)
         super().__init__(batch_size=torch.Size([batch.n]), device=device)
@@ -43,6 +44,15 @@ class RxrTorchEnv(EnvBase):
         self.total_steps = 0
         self.schedule_steps = schedule_steps
         """Training length the curricula (gravity aside) are spread over; None = none."""
+        self.setpoint_noise = setpoint_noise
+        """Std (rad) of the Gaussian noise on the setpoints the policy observes
+        (``PPOConfig.setpoint_noise``): one draw per copy and step, added to every setpoint
+        block of the observation alike; the critic's observation stays exact."""
+        self.setpoint_blocks = batch.task.setpoint_inputs(batch.n_joints, batch.n_tips)
+        self.noise = np.zeros((batch.n, batch.n_joints))
+        """The draw on each copy's current observation, kept (and checkpointed) so that a
+        partial reset redraws only the copies it resets and a resumed run sees the
+        observation the uninterrupted one saw."""
         n, obs = batch.n, batch.observation_space.shape[0]
         self.observation_spec = Composite(
             observation=Unbounded(shape=(n, obs), dtype=torch.float32),
@@ -67,6 +77,7 @@ class RxrTorchEnv(EnvBase):
             "rng": self.rng.bit_generator.state,
             "total_steps": self.total_steps,
             "reset_source": {} if self.reset_source is None else self.reset_source.state_dict(),
+            "setpoint_noise": self.noise.copy(),
         }
 
     def load_state_dict(self, state: dict[str, Any], continue_episodes: bool = True) -> None:
@@ -78,6 +89,8 @@ class RxrTorchEnv(EnvBase):
         if self.reset_source is not None:
             self.reset_source.load_state_dict(state["reset_source"])
         self.set_total_steps(int(state["total_steps"]))
+        if "setpoint_noise" in state:
+            self.noise = np.asarray(state["setpoint_noise"], dtype=float).copy()
         self._continue = continue_episodes
 
     def _apply_schedules(self) -> None:
@@ -107,6 +120,18 @@ class RxrTorchEnv(EnvBase):
             out[key] = torch.from_numpy(values.astype(np.float32)).reshape(n, 1)
         return out
 
+    def _noisy(self, observation: dict[str, torch.Tensor], redraw: np.ndarray) -> None:
+        """Add the setpoint noise to ``observation["observation"]`` in place, with fresh
+        draws for the copies ``redraw`` and the kept ones for the rest."""
+        if self.setpoint_noise <= 0:
+            return
+        shape = (len(redraw), self.noise.shape[1])
+        self.noise[redraw] = self.setpoint_noise * self.rng.standard_normal(shape)
+        policy = observation["observation"]
+        noise = torch.from_numpy(self.noise).to(policy)
+        for block in self.setpoint_blocks:
+            policy[:, block] += noise
+
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         n = self.batch.n
         mask = None
@@ -117,9 +142,11 @@ class RxrTorchEnv(EnvBase):
             index = index[:0]  # the restored episodes go on
         self._continue = False
         self.batch.reset(index, self.rng)
+        observation = self._observation()
+        self._noisy(observation, index)
         done = torch.zeros(n, 1, dtype=torch.bool, device=self.device)
         return TensorDict(
-            {**self._observation(), "done": done, "terminated": done.clone(),
+            {**observation, "done": done, "terminated": done.clone(),
              "truncated": done.clone()},
             batch_size=self.batch_size,
             device=self.device,
@@ -135,10 +162,12 @@ class RxrTorchEnv(EnvBase):
         self.total_steps += self.batch.n
         self._apply_schedules()
         n = self.batch.n
+        observation = self._observation(info)
+        self._noisy(observation, np.arange(n))
         as_column = lambda values: torch.from_numpy(np.asarray(values)).reshape(n, 1)  # noqa: E731
         return TensorDict(
             {
-                **self._observation(info),
+                **observation,
                 "reward": as_column(reward.astype(np.float32)),
                 "done": as_column(terminated | truncated),
                 "terminated": as_column(terminated),

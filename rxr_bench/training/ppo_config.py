@@ -147,6 +147,13 @@ class PPOConfig:
     symmetry and train an unconstrained actor. On: without it, row AA1's configuration
     (seed 0) fell from +10.93 / drop 0.00 to -14.60 / 0.34 (row AA2); alone, on the
     absolute observation, it was within seed noise (row Z3)."""
+    setpoint_noise: float = 0.0
+    """Std (rad) of Gaussian noise on the joint setpoints the actor observes in training
+    (one draw per copy and step, the same on the start-relative and the absolute setpoint
+    inputs; the critic and evaluation see them exact), observation noise as the field's
+    hand PPO uses it. Meant for the policies that observe the absolute setpoints
+    (``--task-option setpoints=true``) and drop the pinches, whose setpoints they misread
+    (docs/learning.md, tenth session). 0: off."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
     0.4 (the real hand's 0.6 rad/s) was worse (row D), and at suite 0.3 it still is on the
