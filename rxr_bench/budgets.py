@@ -122,6 +122,10 @@ class Budget:
     """Share of the ``rxr_tree`` resets drawn from a pool of ``sgs_pool`` settled grasps of
     the stable grasp sampler instead of the tree's paths (0 in every budget: R×R's resets
     as the paper draws them)."""
+    few_tips_share: float = 0.0
+    """Share of the ``rxr_tree`` resets drawn from the tree that come from its states touching
+    the object with three fingertips or fewer, the grasps the evaluation's pinches start from
+    (0 in every budget: uniform over the tree's reset states)."""
     sgs_roll_noise: float = 0.2
     """The ``sgs`` source's closing roll per finger, within +-this (rad): sgs v2's 0.2 in
     every budget. The ``rxr_tree`` pool of ``grasp_share`` does not take it (its grasps keep
@@ -181,6 +185,7 @@ def reset_source_sizes(budget: Budget) -> dict[str, int | float]:
         "anneal_steps": budget.gc_anneal_steps,
         "alpha": budget.tree_alpha,
         "grasp_share": budget.grasp_share,
+        "few_tips_share": budget.few_tips_share,
         "roll_noise": budget.sgs_roll_noise,
     }
 
@@ -193,7 +198,7 @@ def get_budget(name: str) -> Budget:
 
 
 OFF_WHEN_ZERO = frozenset(f.name for f in fields(Budget) if f.default in (0, 0.0))
-"""Fields whose 0 means "off" (``grasp_share``, the validation fields): ``--set KEY=0``
+"""Fields whose 0 means "off" (``grasp_share``, ``few_tips_share``, the validation fields): ``--set KEY=0``
 switches them off, on a budget that turns them on or a command line that names them."""
 
 

@@ -10,6 +10,7 @@ import pytest
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.envs.torch_env import RxrTorchEnv
+from rxr_bench.errors import UsageError
 from rxr_bench.plugins import get_registry
 from rxr_bench.training.ppo import ActorCritic, PPOConfig
 
@@ -100,8 +101,35 @@ def test_rxr_tree_with_a_grasp_share_starts_episodes_from_its_paths_and_an_sgs_p
     assert abs(_rows_of(mixed.grasps.pool, list(draws)).mean() - 0.5) < 0.05
 
 
+def test_rxr_tree_with_a_few_tips_share_starts_that_share_from_its_lightly_held_states(
+    sim, tmp_path, monkeypatch
+) -> None:
+    from rxr_bench_plugins.reset_sources.tree_source import FEW_TIPS
+
+    monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path))
+    options = {"nodes": 40, "reset_nodes": 20, "kmax": 8, "episode_hold": False}
+    plain = _source(sim, "rxr_tree", **options)
+    light = _source(sim, "rxr_tree", few_tips_share=0.5, **options)
+    tips = sim.readout(plain.states()).tip_contact.sum(axis=-1)
+    few = tips <= FEW_TIPS
+    assert 0 < few.mean() < 0.8  # the mechanism has something to shift
+    assert np.array_equal(light.states(), plain.states())
+    assert np.array_equal(light.few_tips, plain.states()[few])
+
+    def few_share(source) -> float:
+        draws = source.sample(np.random.default_rng(1), 2000)
+        return float((sim.readout(draws).tip_contact.sum(axis=-1) <= FEW_TIPS).mean())
+
+    # half from the lightly held states, the other half uniform over all of them
+    assert few_share(light) == pytest.approx(0.5 + 0.5 * few.mean(), abs=0.04)
+    assert few_share(plain) == pytest.approx(few.mean(), abs=0.04)
+    _, starts = _collect(sim, light, 60)
+    assert _rows_of(light.states(), starts).all()
+    with pytest.raises(UsageError, match=r"few_tips_share must be within 0\.\.1, got 2\.0"):
+        _source(sim, "rxr_tree", few_tips_share=2.0, **options)
+
+
 def test_a_grasp_share_outside_0_to_1_is_a_usage_error(sim, tmp_path, monkeypatch) -> None:
-    from rxr_bench.errors import UsageError
 
     monkeypatch.setenv("RXR_BENCH_CACHE", str(tmp_path))
     with pytest.raises(UsageError, match=r"grasp_share must be within 0\.\.1, got 1\.5"):

@@ -36,6 +36,12 @@ _TREE_OPTIONS = (
     Option("trees", int, 1, "trees grown, seeds tree_seed, tree_seed + 1, ...; they share nodes"),
     Option("grasp_share", float, 0.0, "share of resets drawn from an sgs pool instead (0..1)"),
     Option("pool", int, 256, "sgs grasps in that pool (with grasp_share > 0)"),
+    Option(
+        "few_tips_share",
+        float,
+        0.0,
+        "share of the tree's resets drawn from its states touching with 3 fingertips or fewer",
+    ),
 )
 
 

@@ -6,7 +6,11 @@ not hold the object for a whole episode under constant setpoints are left out
 
 With ``grasp_share`` above 0, that share of the resets is drawn instead from a pool of
 ``pool`` settled grasps of the stable grasp sampler (:mod:`.sgs`), the rest from the tree's
-paths, each reset independently: a mixture of R×R's states and sgs's, off by default."""
+paths, each reset independently: a mixture of R×R's states and sgs's, off by default. With
+``few_tips_share`` above 0, that share of the resets drawn from the tree comes from its
+states that touch the object with at most ``FEW_TIPS`` fingertips (the grasps a pinch starts
+from: 0.21 of the main job's reset states, 0.44 of the cube's evaluation states), the rest
+uniformly from all of them, as without it."""
 
 from __future__ import annotations
 
@@ -22,6 +26,9 @@ from rxr_bench.tree.holds import node_holds
 from rxr_bench.tree.space import space_for_task
 from rxr_bench.tree.store import TreeStore
 from rxr_bench_plugins.reset_sources.sgs import StableGraspSampler
+
+FEW_TIPS = 3
+"""Most fingertips on the object of a state ``few_tips_share`` draws from."""
 
 
 class TreeResets(ResetSource):
@@ -44,12 +51,15 @@ class TreeResets(ResetSource):
         trees: int = 1,
         grasp_share: float = 0.0,
         pool: int = 256,
+        few_tips_share: float = 0.0,
         progress: bool = False,
         store: TreeStore | None = None,
     ) -> None:
         super().__init__(sim, task, seed)
         if not 0.0 <= grasp_share <= 1.0:
             raise UsageError(f"rxr_tree grasp_share must be within 0..1, got {grasp_share}")
+        if not 0.0 <= few_tips_share <= 1.0:
+            raise UsageError(f"rxr_tree few_tips_share must be within 0..1, got {few_tips_share}")
         params = TreeParams(
             space=space_for_task(task),
             kmax=kmax,
@@ -89,6 +99,16 @@ class TreeResets(ResetSource):
                 "the object for a whole episode"
             )
 
+        self.few_tips_share = float(few_tips_share)
+        tips = sim.readout(self.reset_states).tip_contact.sum(axis=-1)
+        self.few_tips = self.reset_states[tips <= FEW_TIPS]
+        """The reset states touching the object with at most FEW_TIPS fingertips."""
+        if self.few_tips_share > 0.0 and not len(self.few_tips):
+            raise RuntimeError(
+                f"few_tips_share: no reset state of the {sim.geometry.name} tree touches the "
+                f"object with {FEW_TIPS} fingertips or fewer"
+            )
+
         self.grasp_share = float(grasp_share)
         self.grasps: StableGraspSampler | None = None
         """The sgs pool a ``grasp_share`` of the resets comes from (None when 0)."""
@@ -97,6 +117,9 @@ class TreeResets(ResetSource):
 
     def sample(self, rng: np.random.Generator, n: int) -> np.ndarray:
         states = self.reset_states[rng.integers(0, len(self.reset_states), size=n)]
+        if self.few_tips_share > 0.0:
+            few = rng.random(n) < self.few_tips_share
+            states[few] = self.few_tips[rng.integers(0, len(self.few_tips), size=int(few.sum()))]
         if self.grasps is None:
             return states
         from_pool = rng.random(n) < self.grasp_share
