@@ -153,7 +153,8 @@ class PPOConfig:
     inputs; the critic and evaluation see them exact), observation noise as the field's
     hand PPO uses it. Meant for the policies that observe the absolute setpoints
     (``--task-option setpoints=true``) and drop the pinches, whose setpoints they misread
-    (docs/learning.md, tenth session). 0: off."""
+    (docs/learning.md, tenth session). 0: off. On AJ4's configuration 0.1 and 0.2 lost the
+    gait and dropped more (drop 0.56 and 0.50 against 0.28, every pinch; rows AM1, AM2)."""
     action_limit: float = 1.0
     """Largest magnitude of the actor's mean action (a fraction of the action space). 1:
     0.4 (the real hand's 0.6 rad/s) was worse (row D), and at suite 0.3 it still is on the
