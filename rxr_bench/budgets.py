@@ -198,8 +198,9 @@ def get_budget(name: str) -> Budget:
 
 
 OFF_WHEN_ZERO = frozenset(f.name for f in fields(Budget) if f.default in (0, 0.0))
-"""Fields whose 0 means "off" (``grasp_share``, ``few_tips_share``, the validation fields): ``--set KEY=0``
-switches them off, on a budget that turns them on or a command line that names them."""
+"""Fields whose 0 means "off" (``grasp_share``, ``few_tips_share``, the validation fields):
+``--set KEY=0`` switches them off, on a budget that turns them on or a command line that
+names them."""
 
 
 def _parse_field(key: str, kind: Any, text: str) -> int | float:
