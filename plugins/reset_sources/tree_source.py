@@ -9,8 +9,9 @@ With ``grasp_share`` above 0, that share of the resets is drawn instead from a p
 paths, each reset independently: a mixture of R×R's states and sgs's, off by default. With
 ``few_tips_share`` above 0, that share of the resets drawn from the tree comes from its
 states that touch the object with at most ``FEW_TIPS`` fingertips (the grasps a pinch starts
-from: 0.21 of the main job's reset states, 0.44 of the cube's evaluation states), the rest
-uniformly from all of them, as without it."""
+from: 0.21 of the main job's reset states, 0.38 of the cube's evaluation states), the rest
+uniformly from all of them, as without it (on AJ4's configuration 0.5 held one pinch more
+and lost the gait: docs/learning.md, row AN1)."""
 
 from __future__ import annotations
 
