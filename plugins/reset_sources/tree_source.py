@@ -101,9 +101,12 @@ class TreeResets(ResetSource):
             )
 
         self.few_tips_share = float(few_tips_share)
-        tips = sim.readout(self.reset_states).tip_contact.sum(axis=-1)
-        self.few_tips = self.reset_states[tips <= FEW_TIPS]
-        """The reset states touching the object with at most FEW_TIPS fingertips."""
+        self.few_tips = self.reset_states[:0]
+        """The reset states touching the object with at most FEW_TIPS fingertips (found only
+        with ``few_tips_share`` above 0)."""
+        if self.few_tips_share > 0.0:
+            tips = sim.readout(self.reset_states).tip_contact.sum(axis=-1)
+            self.few_tips = self.reset_states[tips <= FEW_TIPS]
         if self.few_tips_share > 0.0 and not len(self.few_tips):
             raise RuntimeError(
                 f"few_tips_share: no reset state of the {sim.geometry.name} tree touches the "
