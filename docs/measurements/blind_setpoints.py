@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from common import SETPOINT_INPUTS, held_grasps, pinches
+from common import absolute_setpoints, held_grasps, pinches
 
 from rxr_bench.budgets import Budget
 from rxr_bench.envs import load_task
@@ -28,14 +28,15 @@ from rxr_bench.runner import Run, evaluate_policy
 from rxr_bench.training.ppo import deterministic
 
 
-def blind(net):
+def blind(net, task):
     """The deterministic policy with the setpoint inputs held at the normalisation's means."""
     scored = deterministic(net)
-    means = net.actor.norm.mean[-SETPOINT_INPUTS:].cpu().numpy()
+    block = absolute_setpoints(task)
+    means = net.actor.norm.mean[block].cpu().numpy()
 
     def policy(observations: np.ndarray) -> np.ndarray:
         observations = observations.copy()
-        observations[..., -SETPOINT_INPUTS:] = means
+        observations[..., block] = means
         return scored(observations)
 
     return policy
@@ -74,7 +75,7 @@ for directory in map(Path, sys.argv[1:]):
     print(f"{directory.name} ({pinch.sum()} pinches)")
     for name, policy in (
         ("deterministic", deterministic(net)),
-        ("setpoints at their means", blind(net)),
+        ("setpoints at their means", blind(net, task)),
     ):
         evaluation = evaluate_policy(policy, task, sim, request, budget)
         print(line(name, evaluation, pinch, task.episode_steps), flush=True)

@@ -111,8 +111,12 @@ def held_grasps(task, sim, states: np.ndarray) -> tuple[np.ndarray, np.ndarray, 
     return three_tips, tips_only, contacts
 
 
-SETPOINT_INPUTS = HAND.n_joints
-"""The gait task's ``setpoints`` block: the last ``n_joints`` inputs of its observation."""
+def absolute_setpoints(task, hand: HandSpec = HAND) -> np.ndarray:
+    """Indices of the absolute setpoint inputs in ``task``'s policy observation (the gait
+    task's ``setpoints`` block, ``Task.setpoint_inputs``)."""
+    if not task.observes_setpoints:
+        raise SystemExit(f"task '{task.name}' does not observe the absolute setpoints")
+    return task.setpoint_inputs(hand.n_joints, hand.n_fingers)[-1]
 
 
 def pinches(three_tips: np.ndarray, tips_only: np.ndarray) -> np.ndarray:

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from common import SETPOINT_INPUTS, held_grasps, parts, pinches
+from common import absolute_setpoints, held_grasps, parts, pinches
 
 from rxr_bench.budgets import get_budget
 from rxr_bench.envs import EpisodeBatch, load_task
@@ -44,7 +44,7 @@ for run in sys.argv[1:]:
     if mean.shape[-1] != observation.shape[-1]:
         sys.exit(f"{run}: its actor takes {mean.shape[-1]} inputs, not {observation.shape[-1]}"
                  " (trained without --task-option setpoints=true?)")  # fmt: skip
-    z = np.abs((observation - mean) / np.sqrt(var + 1e-8))[:, -SETPOINT_INPUTS:].max(axis=1)
+    z = np.abs((observation - mean) / np.sqrt(var + 1e-8))[:, absolute_setpoints(task)].max(axis=1)
     print(
         f"{Path(run).name} | {z[pinch].mean():.1f} / {z[~pinch].mean():.1f} | "
         f"{(z[pinch] > clip).mean():.2f} / {(z[~pinch] > clip).mean():.2f}"

@@ -107,11 +107,11 @@ class TreeResets(ResetSource):
         if self.few_tips_share > 0.0:
             tips = sim.readout(self.reset_states).tip_contact.sum(axis=-1)
             self.few_tips = self.reset_states[tips <= FEW_TIPS]
-        if self.few_tips_share > 0.0 and not len(self.few_tips):
-            raise RuntimeError(
-                f"few_tips_share: no reset state of the {sim.geometry.name} tree touches the "
-                f"object with {FEW_TIPS} fingertips or fewer"
-            )
+            if not len(self.few_tips):
+                raise RuntimeError(
+                    f"few_tips_share: no reset state of the {sim.geometry.name} tree touches "
+                    f"the object with {FEW_TIPS} fingertips or fewer"
+                )
 
         self.grasp_share = float(grasp_share)
         self.grasps: StableGraspSampler | None = None
