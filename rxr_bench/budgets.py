@@ -56,6 +56,7 @@ turns it on.
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
@@ -173,21 +174,59 @@ BUDGETS: dict[str, Budget] = {
 DEFAULT_BUDGET = "small"
 
 
+RESET_SOURCE_FIELDS: dict[str, str] = {
+    "tree_nodes": "nodes",
+    "reset_nodes": "reset_nodes",
+    "tree_count": "trees",
+    "kmax": "kmax",
+    "tree_batch": "batch",
+    "sgs_pool": "pool",
+    "gc_anneal_steps": "anneal_steps",
+    "tree_alpha": "alpha",
+    "grasp_share": "grasp_share",
+    "few_tips_share": "few_tips_share",
+    "sgs_roll_noise": "roll_noise",
+}
+"""Budget field -> the reset-source option it sizes (each source takes those it declares)."""
+
+
 def reset_source_sizes(budget: Budget) -> dict[str, int | float]:
     """The reset-source options a budget sizes (each source takes those it declares)."""
-    return {
-        "nodes": budget.tree_nodes,
-        "reset_nodes": budget.reset_nodes,
-        "trees": budget.tree_count,
-        "kmax": budget.kmax,
-        "batch": budget.tree_batch,
-        "pool": budget.sgs_pool,
-        "anneal_steps": budget.gc_anneal_steps,
-        "alpha": budget.tree_alpha,
-        "grasp_share": budget.grasp_share,
-        "few_tips_share": budget.few_tips_share,
-        "roll_noise": budget.sgs_roll_noise,
-    }
+    return {option: getattr(budget, key) for key, option in RESET_SOURCE_FIELDS.items()}
+
+
+def unused_reset_fields(budget: Budget, taken: set[str]) -> list[str]:
+    """The reset-source fields ``budget`` sets away from its named budget (``--set``) whose
+    option is not in ``taken`` (the options the run's reset source declares and its method
+    does not fix itself): overrides that change nothing in this run. Empty for a named
+    budget, or one whose base name is not a known budget."""
+    base = BUDGETS.get(budget.name.removesuffix("+custom"))
+    if base is None or base is budget:
+        return []
+    return [
+        key
+        for key, option in RESET_SOURCE_FIELDS.items()
+        if getattr(budget, key) != getattr(base, key) and option not in taken
+    ]
+
+
+def unused_reset_fields_warning(
+    budget: Budget, source: str, declared: Iterable[str], fixed: Iterable[str] = ()
+) -> str | None:
+    """One line naming the ``--set`` reset-source fields that reset source ``source`` (whose
+    options are ``declared``; ``fixed`` those its method sets itself) does not take, or None
+    when every such override reaches it. A warning, not an error: a sweep passes one
+    ``--set`` list to every method, and each source takes what it declares."""
+    taken = set(declared) - set(fixed)
+    unused = unused_reset_fields(budget, taken)
+    if not unused:
+        return None
+    names = ", ".join(f"{key}={getattr(budget, key):g}" for key in unused)
+    takes = sorted(k for k, option in RESET_SOURCE_FIELDS.items() if option in taken)
+    return (
+        f"warning: --set {names} changes nothing in this run: reset source '{source}' "
+        f"takes {', '.join(takes) if takes else 'no budget field'}"
+    )
 
 
 def get_budget(name: str) -> Budget:

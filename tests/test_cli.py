@@ -254,3 +254,37 @@ def test_a_run_of_another_task_version_is_refused_not_misread(
     assert resumed.returncode == 2 and "made by suite v0.2" in _one_line_error(resumed)
     after = {p.name: p.read_bytes() for p in old.rglob("*") if p.is_file()}
     assert after.keys() == before.keys() and after["status.json"] == before["status.json"]
+
+
+@pytest.mark.parametrize(
+    ("method", "unused", "taken"),
+    [
+        ("rxr", "sgs_roll_noise=0.6", "reset source 'rxr_tree' takes few_tips_share, grasp_share"),
+        ("sgs", "grasp_share=0.5", "reset source 'sgs' takes sgs_pool, sgs_roll_noise"),
+        ("fi", "grasp_share=0.5, sgs_roll_noise=0.6", "reset source 'fi' takes no budget field"),
+    ],
+)
+def test_a_reset_field_the_source_does_not_take_is_named_in_one_warning_line(
+    cli_inline: CliRunner, method: str, unused: str, taken: str
+) -> None:
+    result = cli_inline(
+        *("run", "--method", method, "--task", "gait", "--object", "cube", "--dry-run"),
+        *("--set", "sgs_roll_noise=0.6", "--set", "grasp_share=0.5"),
+    )
+    assert result.returncode == 0, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1, result.stderr
+    assert f"warning: --set {unused} changes nothing in this run" in lines[0]
+    assert taken in lines[0]
+
+
+def test_reset_fields_every_source_takes_or_the_named_budget_give_no_warning(
+    cli_inline: CliRunner,
+) -> None:
+    for extra in (("--set", "grasp_share=0.5", "--set", "tree_nodes=500"), ()):
+        result = cli_inline(
+            *("run", "--method", "rxr", "--task", "gait", "--object", "cube", "--dry-run"),
+            *extra,
+        )
+        assert result.returncode == 0, result.stderr
+        assert "warning" not in result.stderr, result.stderr
