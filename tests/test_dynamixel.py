@@ -252,7 +252,7 @@ def test_bus_time_follows_the_return_delay_and_a_servo_at_another_baud_is_deaf()
             for i in IDS:
                 reader.addParam(i)
             times = []
-            for _ in range(10):
+            for _ in range(30):
                 start = time.perf_counter()
                 assert reader.txRxPacket() == sdk.COMM_SUCCESS
                 times.append(time.perf_counter() - start)
@@ -260,10 +260,12 @@ def test_bus_time_follows_the_return_delay_and_a_servo_at_another_baud_is_deaf()
         return min(times) * 1e3
 
     slow, fast = sync_read_ms(250), sync_read_ms(0)
-    # 15 replies x 500 us of return delay: 7.5 ms more (alone, 12.1 against 5.2 ms); the
-    # fastest of ten reads each, judged at 60 % of it, since a busy machine slows the
-    # emulator's replies (in CI, beside nothing else: 12.8 against 7.8 ms at five reads)
-    assert slow - fast > 0.6 * 15 * 0.5, (slow, fast)
+    # 15 replies x 500 us of return delay: 7.5 ms more. The fastest of 30 reads each, judged
+    # at 40 % of it: the reply loop overlaps part of the delay and a busy machine slows the
+    # delay-free replies most (alone 12.1 against 5.2 ms; in CI 12.8 against 7.8 at five
+    # reads; beside three training runs 12.7 against 8.3 at ten, which failed at 60 %). An
+    # emulator that ignored the delay would give 0.
+    assert slow - fast > 0.4 * 15 * 0.5, (slow, fast)
     with EmulatedBus([1], baudrate=57_600) as bus:
         sdk, port, ph = _sdk_port(bus.port, 1_000_000)
         assert ph.ping(port, 1)[1] != sdk.COMM_SUCCESS
