@@ -201,7 +201,7 @@ def unused_reset_fields(budget: Budget, taken: set[str]) -> list[str]:
     does not fix itself): overrides that change nothing in this run. Empty for a named
     budget, or one whose base name is not a known budget."""
     base = BUDGETS.get(budget.name.removesuffix("+custom"))
-    if base is None or base is budget:
+    if base is None:
         return []
     return [
         key

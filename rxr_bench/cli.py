@@ -89,7 +89,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     if args.threads < 1:
         raise UsageError(f"--threads must be at least 1, got {args.threads}")
-    from rxr_bench.budgets import get_budget, override, unused_reset_fields_warning
+    from rxr_bench.budgets import get_budget, override
 
     if args.resume:
         from rxr_bench.runner import Run
@@ -138,12 +138,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         resolved = resolve_run(get_registry(), request)
         budget = override(get_budget(args.budget), args.set)
         if args.dry_run:
-            warning = unused_reset_fields_warning(
-                budget,
-                resolved.reset_source.spec.name,
-                resolved.reset_source.spec.defaults(),
-                resolved.method.spec.reset_source_options,
-            )
+            warning = resolved.unused_reset_fields_warning(budget)
             if warning:
                 print(f"rxr-bench run: {warning}", file=sys.stderr)
             plan = {

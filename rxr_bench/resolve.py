@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any
 
+from rxr_bench.budgets import Budget, unused_reset_fields_warning
 from rxr_bench.errors import NotBuiltError, PluginError, UsageError
 from rxr_bench.registry import Registered, Registry
 from rxr_bench.specs import MethodSpec, ResetSourceSpec
@@ -59,6 +60,17 @@ class ResolvedRun:
         missing = self.not_built()
         if missing:
             raise NotBuiltError(f"cannot run yet, not built: {', '.join(missing)}")
+
+    def unused_reset_fields_warning(self, budget: Budget) -> str | None:
+        """The warning line for ``--set`` reset-source fields this run's reset source does
+        not take (:func:`~rxr_bench.budgets.unused_reset_fields_warning`); None when all
+        reach it, or for a reference policy, which has no reset source and trains nothing."""
+        if self.reset_source is None:
+            return None
+        spec = self.reset_source.spec
+        return unused_reset_fields_warning(
+            budget, spec.name, spec.defaults(), self.method.spec.reset_source_options
+        )
 
     def as_dict(self) -> dict[str, object]:
         return {

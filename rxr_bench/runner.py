@@ -41,7 +41,7 @@ import torch
 
 from rxr_bench import SUITE_VERSION, __version__
 from rxr_bench.atomic import write_json, write_text
-from rxr_bench.budgets import Budget, reset_source_sizes, unused_reset_fields_warning
+from rxr_bench.budgets import Budget, reset_source_sizes
 from rxr_bench.build import build_simulator
 from rxr_bench.envs import EpisodeBatch, load_task
 from rxr_bench.envs.resident import ResidentEpisodeBatch, ResidentTorchEnv, offers_resident_worlds
@@ -137,11 +137,10 @@ def pretrain(
 def build_reset_source(resolved: ResolvedRun, sim, budget: Budget, seed: int, progress: bool):
     spec = resolved.reset_source.spec
     method = resolved.method.spec
-    fixed = getattr(method, "reset_source_options", {})
-    warning = unused_reset_fields_warning(budget, spec.name, spec.defaults(), fixed)
+    warning = resolved.unused_reset_fields_warning(budget)
     if warning:
         print(f"rxr-bench run: {warning}", file=sys.stderr, flush=True)
-    wanted = {**reset_source_sizes(budget), **fixed}
+    wanted = {**reset_source_sizes(budget), **getattr(method, "reset_source_options", {})}
     options = _options_for(spec.defaults(), wanted)
     factory = spec.load_factory()
     extra = {"progress": progress} if "progress" in inspect.signature(factory).parameters else {}

@@ -281,9 +281,13 @@ def test_a_reset_field_the_source_does_not_take_is_named_in_one_warning_line(
 def test_reset_fields_every_source_takes_or_the_named_budget_give_no_warning(
     cli_inline: CliRunner,
 ) -> None:
-    for extra in (("--set", "grasp_share=0.5", "--set", "tree_nodes=500"), ()):
+    for method, extra in (
+        ("rxr", ("--set", "grasp_share=0.5", "--set", "tree_nodes=500")),
+        ("rxr", ()),
+        ("hold", ("--set", "grasp_share=0.5")),  # a reference policy: no reset source
+    ):
         result = cli_inline(
-            *("run", "--method", "rxr", "--task", "gait", "--object", "cube", "--dry-run"),
+            *("run", "--method", method, "--task", "gait", "--object", "cube", "--dry-run"),
             *extra,
         )
         assert result.returncode == 0, result.stderr
